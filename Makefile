@@ -1,0 +1,50 @@
+# hhi-ml — every target installs what it needs into .venv first.
+SHELL := /bin/bash
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+HHI := $(BIN)/hhi-ml
+ARGS ?=
+
+.DEFAULT_GOAL := help
+.PHONY: help install run test bench simulate label describe ui clean
+
+help: ## list the targets
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+
+$(STAMP): pyproject.toml requirements.lock
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	# torch first and pinned, so nothing can pull a CUDA build
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -r requirements.lock
+	$(BIN)/pip install -q --no-deps -e .
+	@touch $@
+
+install: $(STAMP) ## create .venv and install the pinned dependencies
+
+run: $(STAMP) ## the main job on the embedded default: simulate, label and describe the cohort
+	@start=$$(date +%s%N); \
+	$(HHI) simulate $(ARGS) && $(HHI) label $(ARGS) && $(HHI) describe $(ARGS) && \
+	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s"
+
+simulate: $(STAMP) ## hhi-ml simulate (ARGS="seed=1 cohort.participants=3")
+	$(HHI) simulate $(ARGS)
+
+label: $(STAMP) ## hhi-ml label
+	$(HHI) label $(ARGS)
+
+describe: $(STAMP) ## hhi-ml describe
+	$(HHI) describe $(ARGS)
+
+test: $(STAMP) ## the test suite (what CI runs)
+	$(BIN)/python -m pytest -q $(ARGS)
+
+bench: $(STAMP) ## benchmarks, printing measured numbers
+	$(BIN)/python -m hhi_ml.bench $(ARGS)
+
+ui: $(STAMP) ## the MLflow UI on the project's store at http://127.0.0.1:5000
+	$(BIN)/mlflow ui --backend-store-uri sqlite:///$(CURDIR)/experiments/mlflow.db --host 127.0.0.1 --port 5000
+
+clean: ## remove generated data and experiments (keeps .venv)
+	rm -rf data/sim experiments/hydra

@@ -1,0 +1,1 @@
+"""Thin Hydra entry points: translate a composed config into calls to the science modules."""

@@ -1,0 +1,310 @@
+"""Read, validate and write canonical datasets atomically.
+
+Every problem a reader finds is raised as one :class:`~hhi_ml.errors.HhiError` line naming the
+file, the column and (where there is one) the row, with what was expected. Writers put each file
+under a temporary name beside its target and rename it into place only once everything is
+written, so a failed run leaves the previous dataset as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+
+from hhi_ml.dataset import schema
+from hhi_ml.errors import HhiError
+
+MANIFEST = "dataset.json"
+#: Tolerated relative deviation of the median sample interval from 1 / sample_rate_hz.
+RATE_TOLERANCE = 0.02
+
+
+@dataclass
+class DatasetManifest:
+    """The contents of ``dataset.json``."""
+
+    sample_rate_hz: float
+    participants: dict[str, dict[str, Any]]
+    provenance: dict[str, Any] = field(default_factory=dict)
+    labelled: bool = False
+    labelling: dict[str, Any] = field(default_factory=dict)
+    schema_version: int = schema.SCHEMA_VERSION
+    units: dict[str, str] = field(default_factory=lambda: dict(schema.UNITS))
+    frames: dict[str, str] = field(default_factory=lambda: dict(schema.FRAMES))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "schema_version": self.schema_version,
+            "sample_rate_hz": self.sample_rate_hz,
+            "units": self.units,
+            "frames": self.frames,
+            "provenance": self.provenance,
+            "labelled": self.labelled,
+            "labelling": self.labelling,
+            "participants": self.participants,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], path: Path) -> "DatasetManifest":
+        for key in ("schema_version", "sample_rate_hz", "participants"):
+            if key not in data:
+                raise HhiError(f"{path}: missing key '{key}' (expected a canonical dataset manifest)")
+        if data["schema_version"] != schema.SCHEMA_VERSION:
+            raise HhiError(
+                f"{path}: schema_version {data['schema_version']!r}, expected {schema.SCHEMA_VERSION}"
+            )
+        rate = data["sample_rate_hz"]
+        if not isinstance(rate, (int, float)) or not np.isfinite(rate) or rate <= 0:
+            raise HhiError(f"{path}: sample_rate_hz {rate!r}, expected a positive number")
+        if not isinstance(data["participants"], dict) or not data["participants"]:
+            raise HhiError(f"{path}: 'participants' must be a non-empty mapping of id → metadata")
+        return cls(
+            sample_rate_hz=float(rate),
+            participants=dict(data["participants"]),
+            provenance=dict(data.get("provenance", {})),
+            labelled=bool(data.get("labelled", False)),
+            labelling=dict(data.get("labelling", {})),
+            schema_version=int(data["schema_version"]),
+            units=dict(data.get("units", schema.UNITS)),
+            frames=dict(data.get("frames", schema.FRAMES)),
+        )
+
+
+def read_manifest(directory: str | os.PathLike) -> DatasetManifest:
+    directory = Path(directory)
+    path = directory / MANIFEST
+    if not directory.is_dir():
+        raise HhiError(f"{directory}: no such dataset directory (run `hhi-ml simulate` or `hhi-ml import`)")
+    if not path.is_file():
+        raise HhiError(f"{path}: missing manifest (expected a canonical dataset directory)")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise HhiError(f"{path}: not valid JSON ({exc})") from None
+    return DatasetManifest.from_json(data, path)
+
+
+def resolve_participants(manifest: DatasetManifest, requested: Iterable[str] | str | None, where: str) -> list[str]:
+    """The participant ids to work on: all of them for ``None``/``"all"``, else checked ones."""
+    known = list(manifest.participants)
+    if requested is None or requested == "all" or requested == ["all"]:
+        return known
+    if isinstance(requested, str):
+        requested = [requested]
+    requested = [str(p) for p in requested]
+    unknown = [p for p in requested if p not in manifest.participants]
+    if unknown:
+        raise HhiError(f"{where}: unknown participant {', '.join(unknown)} (dataset has {', '.join(known)})")
+    return requested
+
+
+def participant_path(directory: str | os.PathLike, participant: str) -> Path:
+    return Path(directory) / f"{participant}.parquet"
+
+
+def read_participant(
+    directory: str | os.PathLike,
+    participant: str,
+    *,
+    labelled: bool = False,
+    manifest: DatasetManifest | None = None,
+) -> pd.DataFrame:
+    """One participant's samples, validated against the schema (and the labels if asked)."""
+    manifest = manifest or read_manifest(directory)
+    resolve_participants(manifest, [participant], str(Path(directory) / MANIFEST))
+    path = participant_path(directory, participant)
+    if not path.is_file():
+        raise HhiError(f"{path}: missing participant file listed in {MANIFEST}")
+    try:
+        frame = pd.read_parquet(path)
+    except Exception as exc:  # pyarrow raises several types for a corrupt file
+        raise HhiError(f"{path}: not a readable Parquet file ({type(exc).__name__}: {exc})") from None
+    required = schema.BASE + (schema.LABELS if labelled else ())
+    if labelled and not manifest.labelled:
+        raise HhiError(f"{Path(directory) / MANIFEST}: dataset is not labelled (run `hhi-ml label dataset.dir={directory}`)")
+    validate_frame(frame, path, required, participant, manifest.sample_rate_hz)
+    return frame
+
+
+def validate_frame(
+    frame: pd.DataFrame,
+    path: Path | str,
+    required: Iterable[str],
+    participant: str | None,
+    sample_rate_hz: float,
+) -> None:
+    """Raise an HhiError naming the first thing wrong with ``frame``; return None if it conforms."""
+    required = list(required)
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        raise HhiError(f"{path}: missing column {', '.join(missing)} (expected columns {', '.join(required)})")
+    if len(frame) == 0:
+        raise HhiError(f"{path}: no rows")
+    for col in required:
+        series = frame[col]
+        if col == "participant":
+            if participant is not None and not (series.astype(str) == participant).all():
+                row = int(np.flatnonzero((series.astype(str) != participant).to_numpy())[0])
+                raise HhiError(f"{path}: row {row} column participant is {series.iloc[row]!r}, expected {participant!r}")
+            continue
+        if col in schema.BOOL_COLUMNS:
+            if series.dtype != bool:
+                raise HhiError(f"{path}: column {col} has dtype {series.dtype}, expected bool")
+            continue
+        if not pd.api.types.is_numeric_dtype(series) or pd.api.types.is_bool_dtype(series):
+            raise HhiError(f"{path}: column {col} has dtype {series.dtype}, expected numbers")
+        values = series.to_numpy(dtype=float)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise HhiError(
+                f"{path}: column {col} has {int(bad.sum())} NaN/inf values (first at row {row}); expected finite numbers"
+            )
+        if col in schema.INTEGER_COLUMNS and not np.all(values == np.round(values)):
+            row = int(np.flatnonzero(values != np.round(values))[0])
+            raise HhiError(f"{path}: row {row} column {col} is {values[row]}, expected an integer")
+    _validate_time(frame, path, sample_rate_hz)
+
+
+def _validate_time(frame: pd.DataFrame, path: Path | str, sample_rate_hz: float) -> None:
+    keys = frame[["block", "trial"]].to_numpy()
+    time = frame["time"].to_numpy(dtype=float)
+    same_trial = np.all(keys[1:] == keys[:-1], axis=1)
+    dt = np.diff(time)
+    bad = same_trial & (dt <= 0)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0]) + 1
+        raise HhiError(
+            f"{path}: row {row} column time {time[row]:.6g} s after {time[row - 1]:.6g} s; "
+            "expected strictly increasing time within each trial"
+        )
+    # A trial's rows must be contiguous, or per-trial processing would silently splice trials.
+    starts = np.concatenate([[True], ~same_trial])
+    trial_ids = [tuple(k) for k in keys[starts]]
+    if len(set(trial_ids)) != len(trial_ids):
+        raise HhiError(f"{path}: the rows of a (block, trial) are not contiguous; expected one run of rows per trial")
+    if same_trial.any():
+        median = float(np.median(dt[same_trial]))
+        expected = 1.0 / sample_rate_hz
+        if abs(median - expected) > RATE_TOLERANCE * expected:
+            raise HhiError(
+                f"{path}: column time has a median step of {median:.6g} s, expected {expected:.6g} s "
+                f"(sample_rate_hz {sample_rate_hz:g} in {MANIFEST})"
+            )
+
+
+def _write_json_atomic(path: Path, data: Mapping[str, Any]) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as handle:
+            json.dump(data, handle, indent=2, sort_keys=False, default=_json_default)
+            handle.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _stage_parquet(frame: pd.DataFrame, target: Path) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    try:
+        frame.to_parquet(tmp, index=False)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return Path(tmp)
+
+
+def write_dataset(
+    directory: str | os.PathLike,
+    manifest: DatasetManifest,
+    frames: Mapping[str, pd.DataFrame],
+    *,
+    overwrite: bool = False,
+) -> Path:
+    """Write a whole new dataset: staged in a sibling directory, then swapped in.
+
+    An existing dataset is replaced only if ``overwrite`` is true; until the swap the old one is
+    untouched, so a failure at any point leaves it intact.
+    """
+    directory = Path(directory).resolve()
+    if directory.exists() and any(directory.iterdir()) and not overwrite:
+        raise HhiError(f"{directory}: already holds a dataset; pass dataset.overwrite=true to replace it")
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".tmp", dir=directory.parent))
+    try:
+        for participant, frame in frames.items():
+            validate_frame(frame, f"{participant} (being written)", schema.BASE, participant, manifest.sample_rate_hz)
+            frame.to_parquet(participant_path(staging, participant), index=False)
+        _write_json_atomic(staging / MANIFEST, manifest.to_json())
+        if directory.exists():
+            retired = directory.with_name(f".{directory.name}.old")
+            shutil.rmtree(retired, ignore_errors=True)
+            os.replace(directory, retired)
+            os.replace(staging, directory)
+            shutil.rmtree(retired, ignore_errors=True)
+        else:
+            os.replace(staging, directory)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return directory
+
+
+def update_dataset(
+    directory: str | os.PathLike,
+    manifest: DatasetManifest,
+    frames: Mapping[str, pd.DataFrame],
+    required: Iterable[str] = schema.BASE,
+) -> None:
+    """Replace some participants' files and the manifest in place.
+
+    All new files are staged first; only when every one is written are they renamed over the
+    old ones, and the manifest last, so readers never see a manifest promising what is not there.
+    """
+    directory = Path(directory)
+    required = tuple(required)
+    staged: list[tuple[Path, Path]] = []
+    try:
+        for participant, frame in frames.items():
+            target = participant_path(directory, participant)
+            validate_frame(frame, f"{target} (being written)", required, participant, manifest.sample_rate_hz)
+            staged.append((_stage_parquet(frame, target), target))
+    except BaseException:
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        raise
+    for tmp, target in staged:
+        os.replace(tmp, target)
+    _write_json_atomic(directory / MANIFEST, manifest.to_json())
+
+
+def dataset_hash(directory: str | os.PathLike) -> str:
+    """A content hash of a dataset's files (manifest and Parquet), for run provenance."""
+    import hashlib
+
+    directory = Path(directory)
+    digest = hashlib.sha256()
+    for path in sorted(directory.glob("*.parquet")) + [directory / MANIFEST]:
+        digest.update(path.name.encode())
+        with open(path, "rb") as handle:
+            for chunk in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(chunk)
+    return digest.hexdigest()[:16]

@@ -1,0 +1,121 @@
+"""Generate a simulated cohort in the canonical format, with its ground truth.
+
+Participants × blocks × 4 trials; each block walks the four paths in a shuffled order.
+Everything is drawn from one seed through ``numpy.random.SeedSequence``: participant ``i``'s
+parameters and trials depend only on ``(seed, i)``, so a cohort of 3 is the first 3 of a
+cohort of 6.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+import pandas as pd
+
+from hhi_ml import __version__
+from hhi_ml.dataset.gaps import fill_gaps
+from hhi_ml.dataset.io import DatasetManifest
+from hhi_ml.sim.paths import PATHS
+from hhi_ml.sim.participant import RANGES, Participant
+from hhi_ml.sim.sensor import MotionCapture, WrenchSensor
+from hhi_ml.sim.walker import TrialSpec, simulate_trials
+
+TRIALS_PER_BLOCK = 4  # the four paths
+
+
+def participant_id(index: int) -> str:
+    return f"P{index + 1:02d}"
+
+
+def simulate_cohort(
+    participants: int = 6,
+    blocks: int = 6,
+    seed: int = 0,
+    sample_rate_hz: float = 100.0,
+    dt: float = 0.002,
+    max_gap_samples: int = 20,
+    sensor: WrenchSensor = WrenchSensor(),
+    mocap: MotionCapture = MotionCapture(),
+) -> tuple[DatasetManifest, dict[str, pd.DataFrame]]:
+    """Simulate the cohort; return its manifest (with ground truth) and one frame per participant."""
+    if participants < 1 or blocks < 1:
+        raise ValueError("need at least one participant and one block")
+    decimation = round(1.0 / (sample_rate_hz * dt))
+    if decimation < 1 or abs(decimation * dt * sample_rate_hz - 1.0) > 1e-9:
+        raise ValueError(f"sample_rate_hz {sample_rate_hz} is not a whole fraction of 1/dt = {1 / dt:g} Hz")
+    roots = np.random.SeedSequence(seed).spawn(participants)
+    people, rngs, specs, owners, keys = [], [], [], [], []
+    for i, root in enumerate(roots):
+        rng = np.random.default_rng(root)
+        person = Participant.draw(rng, dt)
+        people.append(person)
+        rngs.append(rng)
+        for block in range(1, blocks + 1):
+            for trial, path in enumerate(rng.permutation(list(PATHS)), start=1):
+                specs.append(TrialSpec(
+                    path=str(path),
+                    cruise_speed=person.cruise_speed * float(1 + 0.04 * rng.standard_normal()),
+                    drift_phase=float(rng.uniform(0, 2 * np.pi)),
+                    gait_phase=float(rng.uniform(0, 2 * np.pi)),
+                    leader_phase=float(rng.uniform(0, 2 * np.pi)),
+                ))
+                owners.append(i)
+                keys.append((block, trial))
+    params = {name: np.array([getattr(people[o], name) for o in owners]) for name in RANGES}
+    runs = simulate_trials(specs, params, dt=dt)
+
+    frames, meta = {}, {}
+    for i, person in enumerate(people):
+        pid = participant_id(i)
+        rng = rngs[i]
+        parts, trials_meta, bias = [], [], None
+        for run, spec, owner, (block, trial) in zip(runs, specs, owners, keys):
+            if owner != i:
+                continue
+            if trial == 1:
+                bias = sensor.block_bias(rng)
+            sl = slice(0, None, decimation)
+            wrench, clipped = sensor.measure(run["wrench"][sl], bias, rng)
+            x, y, heading, dropouts = mocap.capture(run["X"][sl], run["Y"][sl], run["heading"][sl], sample_rate_hz, rng)
+            where = f"simulated {pid} block {block} trial {trial}"
+            x, y, heading = (fill_gaps(a, max_gap_samples, where) for a in (x, y, heading))
+            n = len(x)
+            frame = pd.DataFrame({
+                "participant": pid, "block": block, "trial": trial,
+                "time": np.arange(n) / sample_rate_hz, "X": x, "Y": y, "heading": heading,
+                **{c: wrench[:, j] for j, c in enumerate(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"))},
+                "path": spec.path,
+            })
+            parts.append(frame)
+            trials_meta.append({"block": block, "trial": trial, "path": spec.path,
+                                "cruise_speed": round(spec.cruise_speed, 4), "samples": n,
+                                "mocap_dropouts": dropouts, "clipped_samples": clipped,
+                                "completed": run["completed"]})
+        frames[pid] = pd.concat(parts, ignore_index=True)
+        meta[pid] = {
+            "file": f"{pid}.parquet",
+            "samples": int(len(frames[pid])),
+            "blocks": blocks,
+            "trials": len(trials_meta),
+            "truth": {**person.to_dict(),
+                      "phase_margins_deg": {k: round(v, 2) for k, v in person.phase_margins().items()},
+                      "trials": trials_meta},
+        }
+    manifest = DatasetManifest(
+        sample_rate_hz=float(sample_rate_hz),
+        participants=meta,
+        provenance={
+            "source": "simulator",
+            "generator": f"hhi_ml.sim {__version__}",
+            "seed": int(seed),
+            "participants": participants,
+            "blocks": blocks,
+            "integration_dt_s": dt,
+            "sensor": asdict(sensor),
+            "motion_capture": asdict(mocap),
+            "parameter_ranges": {k: {"low": lo, "high": hi, "unit": unit, "meaning": doc}
+                                 for k, (lo, hi, unit, doc) in RANGES.items()},
+        },
+    )
+    return manifest, frames

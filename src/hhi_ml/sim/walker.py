@@ -1,0 +1,199 @@
+r"""Leader–follower walking through a shared handle: the dynamics behind the simulated cohort.
+
+All trials are integrated together (arrays over trials, a loop over time) with explicit Euler
+steps of ``dt`` (2 ms by default). Notation per trial, in the walking frame (X, Y, yaw ψ):
+
+Leader (sets the pace, does not react to the follower)
+    ṡ_L → v_target(t, s_L) through a 0.4 s lag, where v_target ramps from rest to the cruise
+    speed over ``ramp_s`` (raised cosine), slows on curves by 1 / (1 + c_κ |κ(s_L)|), carries a
+    slow ±10 % drift, and is capped by √(2 a_stop (L − s_L)) to stop at the path's end.
+    Hand: p_L = path(s_L) + sway_L(t) · n(θ_L),  θ_L = path heading at s_L.
+
+Follower (blindfolded: steered only by the wrench, after the dead time τ)
+    hand:    p_F = q + reach · t(ψ) + sway(t) · n(ψ)          t, n: unit tangent and normal
+    wrench:  f = K (p_L − p_F) + B (ṗ_L − ṗ_F)                 (series arm impedance)
+             f_up = K_up (bob_L − bob_F) + tan(α) f·t(θ_H)       (arm pitch α)
+             τ_yaw = k_w (θ_L − ψ) + 0.1 k_w (θ̇_L − ψ̇)
+    felt:    f_fwd = f·t(ψ), f_lat = f·n(ψ)  taken at t − τ, through
+             φ(f) = f_sat tanh(dead(f) / f_sat), dead(f) = sign(f) max(|f| − f_0, 0)
+    speed:   u̇ = (g_u β φ(f_fwd) − u) / T_u,  u ≥ −0.3 m/s,  β = brake_ratio for pushes, 1 for pulls
+    turning: ṙ = (g_r φ(f_lat) + g_τ τ_yaw − r) / T_r,  ψ̇ = r
+    body:    q̇ = (u + surge · g(u) · sin(ϕ)) t(ψ),  gait phase ϕ̇ = 2π f_step √(u / 1.2)
+    gait:    sway(t) = a_sway · g(u) · sin(ϕ / 2),  bob = a_bob · g(u) · sin(ϕ),  g(u) = min(u / 1.2, 1.3)
+
+Handle (what motion capture sees)
+    p_H = w p_L + (1 − w) p_F,  θ_H = w θ_L + (1 − w) ψ        (w = leader_share)
+
+The wrench on the sensor is (f, f_up, τ_yaw) expressed in the level handle frame (z along
+t(θ_H), x along n(θ_H), y up), moved to the sensor origin through the grip lever r (τ += r × f)
+and rotated by the grip angles. Because the follower's walking speed settles where
+g_u φ(f_fwd) = u, a steady pull carries the speed; because turning settles where the lateral
+force and yaw torque balance the turn rate, they carry ω — each through that participant's own
+gains, nonlinearity, delay and grip, which is what makes decoders participant-specific.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hhi_ml.sim.paths import SAMPLED
+
+G_NORM = 1.2  # m/s at which gait amplitudes and step frequency are quoted
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    path: str
+    cruise_speed: float  # this trial's leader cruise speed
+    drift_phase: float  # phase of the leader's slow speed drift
+    gait_phase: float  # follower's initial gait phase
+    leader_phase: float  # leader's initial gait phase
+
+
+def _dead_sat(f: np.ndarray, dead: np.ndarray, sat: np.ndarray) -> np.ndarray:
+    mag = np.maximum(np.abs(f) - dead, 0.0)
+    return sat * np.tanh(np.sign(f) * mag / sat)
+
+
+def _rot_grip(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Sensor ← level-handle rotation; axes x left, y up, z forward (angles in rad)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    rz = np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]])  # roll about z (forward)
+    rx = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]])  # pitch about x (left)
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])  # yaw about y (up)
+    return rz @ rx @ ry
+
+
+def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: float = 0.002,
+                    settle_s: float = 1.0, ramp_s: float = 1.6, curve_slowdown: float = 0.25,
+                    stop_decel: float = 0.7):
+    """Integrate every trial; return per-trial dicts of arrays at the integration rate.
+
+    ``params`` maps each :class:`~hhi_ml.sim.participant.Participant` field to an array with one
+    value per trial (trials of different participants can be simulated together).
+    """
+    n = len(specs)
+    rows = np.arange(n)
+    paths = [SAMPLED[s.path] for s in specs]
+    length = np.array([p.length for p in paths])
+    vc = np.array([s.cruise_speed for s in specs])
+    t_max = float(np.max(length / vc)) + ramp_s + 6.0
+    steps = int(t_max / dt)
+    delay = np.rint(params["delay_ms"] / 1000.0 / dt).astype(int)
+
+    P = params
+    K, B, w, reach = P["arm_stiffness"], P["arm_damping"], P["leader_share"], P["reach"]
+    k_w = P["wrist_stiffness"]
+    tan_pitch = np.tan(np.radians(P["arm_pitch_deg"]))
+    lever = np.stack([P["lever_x"], P["lever_y"], P["lever_z"]], axis=1)
+    grips = np.stack([_rot_grip(*np.radians([P["grip_roll_deg"][i], P["grip_pitch_deg"][i],
+                                              P["grip_yaw_deg"][i]])) for i in range(n)])
+    drift_phase = np.array([s.drift_phase for s in specs])
+
+    # state
+    s_L = np.zeros(n); v_L = np.zeros(n)
+    q = np.zeros((n, 2)); q[:, 0] = -reach
+    psi = np.zeros(n); u = np.zeros(n); r = np.zeros(n)
+    phase = np.array([s.gait_phase for s in specs]); phase_L = np.array([s.leader_phase for s in specs])
+    felt = np.zeros((steps, 3, n))  # f_fwd, f_lat, τ_yaw as felt, for the delay line
+    prev_pL = prev_pF = None
+    prev_thL = np.zeros(n); prev_psi = np.zeros(n)
+    stopped_at = np.full(n, -1)
+    out = {k: np.zeros((steps, n)) for k in ("X", "Y", "heading", "u", "r")}
+    wrench = np.zeros((steps, n, 6))
+
+    # All paths on one arc-length grid so the leader's lookup is one vectorised interpolation.
+    ds = 0.005
+    grid = np.arange(0.0, length.max() + 2 * ds, ds)
+    table = np.stack([np.stack(p.at(grid), axis=0) for p in paths])  # (n, 4, M): x, y, heading, κ
+
+    for k in range(steps):
+        t = k * dt
+        # --- leader ---
+        pos = s_L / ds
+        i0 = np.minimum(pos.astype(int), grid.size - 2)
+        frac = (pos - i0)[:, None]
+        xL, yL, thL, kap = (table[rows, :, i0] * (1 - frac) + table[rows, :, i0 + 1] * frac).T
+        ramp = np.where(t < ramp_s, 0.5 - 0.5 * np.cos(np.pi * min(t / ramp_s, 1.0)), 1.0)
+        drift = 1.0 + 0.06 * np.sin(2 * np.pi * 0.15 * t + drift_phase) + 0.04 * np.sin(2 * np.pi * 0.37 * t + 2 * drift_phase)
+        v_tgt = vc * ramp * drift / (1.0 + curve_slowdown * np.abs(kap))
+        v_tgt = np.minimum(v_tgt, np.sqrt(2 * stop_decel * np.maximum(length - s_L - 0.01, 0.0)))
+        v_L += (v_tgt - v_L) * dt / 0.4
+        v_L = np.maximum(v_L, 0.0)
+        s_L = np.minimum(s_L + v_L * dt, length)
+        gL = np.minimum(v_L / G_NORM, 1.3)
+        phase_L += 2 * np.pi * 1.9 * np.sqrt(np.maximum(v_L, 0.0) / G_NORM) * dt
+        sway_L = 0.01 * gL * np.sin(phase_L / 2)
+        bob_L = 0.01 * gL * np.sin(phase_L)
+        nL = np.stack([-np.sin(thL), np.cos(thL)], axis=1)
+        pL = np.stack([xL, yL], axis=1) + sway_L[:, None] * nL
+
+        # --- follower's hand and the handle ---
+        g = np.clip(u / G_NORM, 0.0, 1.3)
+        tF = np.stack([np.cos(psi), np.sin(psi)], axis=1)
+        nF = np.stack([-np.sin(psi), np.cos(psi)], axis=1)
+        sway = P["sway_m"] * g * np.sin(phase / 2)
+        bob = P["bob_m"] * g * np.sin(phase)
+        pF = q + reach[:, None] * tF + sway[:, None] * nF
+        if prev_pL is None:
+            prev_pL, prev_pF = pL.copy(), pF.copy()
+        f = K[:, None] * (pL - pF) + B[:, None] * ((pL - prev_pL) - (pF - prev_pF)) / dt
+        thH = w * thL + (1 - w) * psi
+        pH = w[:, None] * pL + (1 - w[:, None]) * pF
+        tH = np.stack([np.cos(thH), np.sin(thH)], axis=1)
+        nH = np.stack([-np.sin(thH), np.cos(thH)], axis=1)
+        f_fwd_H = np.einsum("ij,ij->i", f, tH)
+        f_lat_H = np.einsum("ij,ij->i", f, nH)
+        f_up = 0.5 * K * (bob_L - bob) + tan_pitch * f_fwd_H
+        tau_yaw = k_w * (thL - psi) + 0.1 * k_w * ((thL - prev_thL) - (psi - prev_psi)) / dt
+        prev_pL, prev_pF, prev_thL, prev_psi = pL, pF, thL, psi.copy()
+
+        # sensor: level frame (x left, y up, z fwd), lever to the sensor origin, grip rotation
+        F_lvl = np.stack([f_lat_H, f_up, f_fwd_H], axis=1)
+        T_lvl = np.zeros((n, 3)); T_lvl[:, 1] = tau_yaw
+        T_lvl += np.cross(lever, F_lvl)
+        wrench[k, :, :3] = np.einsum("nij,nj->ni", grips, F_lvl)
+        wrench[k, :, 3:] = np.einsum("nij,nj->ni", grips, T_lvl)
+        out["X"][k], out["Y"][k], out["heading"][k] = pH[:, 0], pH[:, 1], thH
+        out["u"][k], out["r"][k] = u, r
+
+        # --- the follower feels the wrench now and responds to what it felt τ ago ---
+        felt[k, 0] = np.einsum("ij,ij->i", f, tF)
+        felt[k, 1] = np.einsum("ij,ij->i", f, nF)
+        felt[k, 2] = tau_yaw
+        idx = np.maximum(k - delay, 0)
+        f_fwd, f_lat, t_yaw = felt[idx, 0, rows], felt[idx, 1, rows], felt[idx, 2, rows]
+        drive = _dead_sat(f_fwd, P["deadband"], P["saturation"])
+        drive = np.where(drive < 0, P["brake_ratio"] * drive, drive)
+        u += (P["speed_gain"] * drive - u) * dt / P["speed_tau"]
+        u = np.maximum(u, -0.3)  # a follower may step back, not walk backwards
+        r_cmd = P["turn_gain"] * _dead_sat(f_lat, P["deadband"], P["saturation"]) + P["turn_torque_gain"] * t_yaw
+        r += (r_cmd - r) * dt / P["turn_tau"]
+        u_eff = u + P["surge"] * g * np.sin(phase)
+        q = q + (u_eff * dt)[:, None] * tF
+        psi = psi + r * dt
+        phase = phase + 2 * np.pi * P["step_hz"] * np.sqrt(np.maximum(u, 0.0) / G_NORM) * dt
+
+        done = (s_L >= length - 0.011) & (v_L < 0.02) & (stopped_at < 0)
+        stopped_at[done] = k
+        if np.all(stopped_at >= 0) and k >= stopped_at.max() + settle_s / dt:
+            break
+
+    n_steps = k + 1
+    end = np.where(stopped_at >= 0, stopped_at + int(settle_s / dt), n_steps)
+    end = np.minimum(end, n_steps)
+    trials = []
+    for i in range(n):
+        e = int(end[i])
+        trials.append({
+            "time": np.arange(e) * dt,
+            **{key: out[key][:e, i] for key in out},
+            "wrench": wrench[:e, i, :],
+            "completed": bool(stopped_at[i] >= 0),
+        })
+    return trials
