@@ -41,9 +41,10 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
     "step_hz": (1.7, 2.1, "Hz", "step frequency at 1.2 m/s (lateral sway runs at half of it)"),
     "sway_m": (0.015, 0.04, "m", "lateral sway amplitude of the hand at 1.2 m/s"),
     "bob_m": (0.01, 0.025, "m", "vertical bob amplitude of the hand at 1.2 m/s"),
-    "surge": (0.04, 0.10, "m/s", "forward speed oscillation within a step"),
+    "hand_step_m": (0.008, 0.02, "m", "lateral hand motion at the step frequency, at 1.2 m/s"),
+    "surge": (0.06, 0.16, "m/s", "forward speed oscillation within a step"),
     # the leader, as this participant experienced it
-    "cruise_speed": (1.1, 1.4, "m/s", "the leader's mean walking speed with this follower"),
+    "cruise_speed": (1.15, 1.45, "m/s", "the leader's mean walking speed with this follower"),
 }
 
 
@@ -88,6 +89,7 @@ class Participant:
     step_hz: float
     sway_m: float
     bob_m: float
+    hand_step_m: float
     surge: float
     cruise_speed: float
 

@@ -6,8 +6,10 @@ steps of ``dt`` (2 ms by default). Notation per trial, in the walking frame (X, 
 Leader (sets the pace, does not react to the follower)
     ṡ_L → v_target(t, s_L) through a 0.4 s lag, where v_target ramps from rest to the cruise
     speed over ``ramp_s`` (raised cosine), slows on curves by 1 / (1 + c_κ |κ(s_L)|), carries a
-    slow ±10 % drift, and is capped by √(2 a_stop (L − s_L)) to stop at the path's end.
-    Hand: p_L = path(s_L) + sway_L(t) · n(θ_L),  θ_L = path heading at s_L.
+    slow drift (±12 % at 0.15 Hz, ±6 % at 0.37 Hz), and is capped by √(2 a_stop (L − s_L)) to stop at the path's end.
+    Hand: p_L = path(s_L) + sway_L(t) · n(θ_L) + surge_L(t) · t(θ_L),  θ_L = path heading at s_L;
+    the leader's hand sways 1.5 cm at half the step frequency and moves 0.8 cm sideways and
+    1.2 cm forward at the step frequency (one leader for all participants, as in the study).
 
 Follower (blindfolded: steered only by the wrench, after the dead time τ)
     hand:    p_F = q + reach · t(ψ) + sway(t) · n(ψ)          t, n: unit tangent and normal
@@ -19,7 +21,7 @@ Follower (blindfolded: steered only by the wrench, after the dead time τ)
     speed:   u̇ = (g_u β φ(f_fwd) − u) / T_u,  u ≥ −0.3 m/s,  β = brake_ratio for pushes, 1 for pulls
     turning: ṙ = (g_r φ(f_lat) + g_τ τ_yaw − r) / T_r,  ψ̇ = r
     body:    q̇ = (u + surge · g(u) · sin(ϕ)) t(ψ),  gait phase ϕ̇ = 2π f_step √(u / 1.2)
-    gait:    sway(t) = a_sway · g(u) · sin(ϕ / 2),  bob = a_bob · g(u) · sin(ϕ),  g(u) = min(u / 1.2, 1.3)
+    gait:    sway(t) = g(u) · (a_sway · sin(ϕ / 2) + a_step · sin ϕ),  bob = a_bob · g(u) · sin(ϕ),  g(u) = min(u / 1.2, 1.3)
 
 Handle (what motion capture sees)
     p_H = w p_L + (1 − w) p_F,  θ_H = w θ_L + (1 − w) ψ        (w = leader_share)
@@ -42,6 +44,10 @@ import numpy as np
 from hhi_ml.sim.paths import SAMPLED
 
 G_NORM = 1.2  # m/s at which gait amplitudes and step frequency are quoted
+# One leader guided every participant: their gait is a constant of the protocol.
+LEADER_SWAY = 0.015  # m, lateral hand sway at half the step frequency
+LEADER_HAND_STEP = 0.012  # m, lateral hand motion at the step frequency
+LEADER_SURGE = 0.02  # m, forward hand motion at the step frequency
 
 
 @dataclass(frozen=True)
@@ -70,7 +76,7 @@ def _rot_grip(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: float = 0.002,
-                    settle_s: float = 1.0, ramp_s: float = 1.6, curve_slowdown: float = 0.25,
+                    settle_s: float = 1.0, ramp_s: float = 1.6, curve_slowdown: float = 0.3,
                     stop_decel: float = 0.7):
     """Integrate every trial; return per-trial dicts of arrays at the integration rate.
 
@@ -120,7 +126,7 @@ def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: f
         frac = (pos - i0)[:, None]
         xL, yL, thL, kap = (table[rows, :, i0] * (1 - frac) + table[rows, :, i0 + 1] * frac).T
         ramp = np.where(t < ramp_s, 0.5 - 0.5 * np.cos(np.pi * min(t / ramp_s, 1.0)), 1.0)
-        drift = 1.0 + 0.06 * np.sin(2 * np.pi * 0.15 * t + drift_phase) + 0.04 * np.sin(2 * np.pi * 0.37 * t + 2 * drift_phase)
+        drift = 1.0 + 0.12 * np.sin(2 * np.pi * 0.15 * t + drift_phase) + 0.06 * np.sin(2 * np.pi * 0.37 * t + 2 * drift_phase)
         v_tgt = vc * ramp * drift / (1.0 + curve_slowdown * np.abs(kap))
         v_tgt = np.minimum(v_tgt, np.sqrt(2 * stop_decel * np.maximum(length - s_L - 0.01, 0.0)))
         v_L += (v_tgt - v_L) * dt / 0.4
@@ -128,16 +134,18 @@ def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: f
         s_L = np.minimum(s_L + v_L * dt, length)
         gL = np.minimum(v_L / G_NORM, 1.3)
         phase_L += 2 * np.pi * 1.9 * np.sqrt(np.maximum(v_L, 0.0) / G_NORM) * dt
-        sway_L = 0.01 * gL * np.sin(phase_L / 2)
+        sway_L = gL * (LEADER_SWAY * np.sin(phase_L / 2) + LEADER_HAND_STEP * np.sin(phase_L + 0.7))
+        surge_L = gL * LEADER_SURGE * np.sin(phase_L + 1.3)
         bob_L = 0.01 * gL * np.sin(phase_L)
         nL = np.stack([-np.sin(thL), np.cos(thL)], axis=1)
-        pL = np.stack([xL, yL], axis=1) + sway_L[:, None] * nL
+        tL = np.stack([np.cos(thL), np.sin(thL)], axis=1)
+        pL = np.stack([xL, yL], axis=1) + sway_L[:, None] * nL + surge_L[:, None] * tL
 
         # --- follower's hand and the handle ---
         g = np.clip(u / G_NORM, 0.0, 1.3)
         tF = np.stack([np.cos(psi), np.sin(psi)], axis=1)
         nF = np.stack([-np.sin(psi), np.cos(psi)], axis=1)
-        sway = P["sway_m"] * g * np.sin(phase / 2)
+        sway = g * (P["sway_m"] * np.sin(phase / 2) + P["hand_step_m"] * np.sin(phase))
         bob = P["bob_m"] * g * np.sin(phase)
         pF = q + reach[:, None] * tF + sway[:, None] * nF
         if prev_pL is None:

@@ -1,0 +1,161 @@
+"""Robot labels for a trial: a differential-drive robot tracks the handle's path.
+
+Per sample k, with the robot at pose p_k (it starts at rest on the first reference pose):
+
+    e_k        = tracking_errors(p_k, ref_k)
+    (v, ω)     = controller(e_k, v_r[k], ω_r[k], gains)
+    (ω_L, ω_R) = saturate(twist_to_wheels(v, ω))     (then the wheel-acceleration limit, if any)
+    (v, ω)     = wheels_to_twist(ω_L, ω_R)            ← the labels: what the robot can execute
+    p_{k+1}    = step(p_k, v, ω, t_{k+1} − t_k)
+
+The loop runs on Python floats: about 150k samples a cohort, once per sample, where numpy's
+per-call overhead would dominate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hhi_ml.errors import HhiError
+from hhi_ml.robot.controllers import Gains, get_controller, tracking_errors
+from hhi_ml.robot.reference import reference_from_path
+from hhi_ml.robot.unicycle import (
+    DiffDriveRobot,
+    limit_wheel_accel,
+    saturate_wheels,
+    step,
+    twist_to_wheels,
+    wheels_to_twist,
+)
+
+WINDOW_BY = ("axis", "arc")
+
+
+def track_reference(
+    time,
+    reference: dict,
+    *,
+    robot: DiffDriveRobot = DiffDriveRobot(),
+    gains: Gains = Gains(),
+    controller: str = "kanayama",
+    pose0: tuple[float, float, float] | None = None,
+) -> dict:
+    """Closed-loop tracking of ``reference`` (as from ``reference_from_path``) at the times given.
+
+    The robot starts at ``pose0`` (default: the first reference pose) with its wheels at rest.
+    Returns arrays v, omega, wheel_left, wheel_right (the executed command at each sample) and
+    robot_X, robot_Y, robot_theta (the pose at that sample, before its command acts).
+    """
+    law = get_controller(controller)
+    t = np.asarray(time, dtype=float).tolist()
+    x_r, y_r, theta_r, v_r, omega_r = (np.asarray(reference[k], dtype=float).tolist()
+                                       for k in ("x_r", "y_r", "theta_r", "v_r", "omega_r"))
+    n = len(t)
+    if n < 2 or not all(len(a) == n for a in (x_r, y_r, theta_r, v_r, omega_r)):
+        raise HhiError(f"reference and time lengths differ or are below 2 (time has {n} samples)")
+    accel = robot.wheel_accel_max
+
+    out_v, out_w, out_x, out_y, out_th, out_wl, out_wr = ([0.0] * n for _ in range(7))
+    pose = (x_r[0], y_r[0], theta_r[0]) if pose0 is None else tuple(float(p) for p in pose0)
+    prev_l = prev_r = 0.0
+    dt_prev = t[1] - t[0]  # the robot was at rest one sample interval before the trial
+    for k in range(n):
+        out_x[k], out_y[k], out_th[k] = pose
+        e = tracking_errors(pose, (x_r[k], y_r[k], theta_r[k]))
+        v, w = law(e, v_r[k], omega_r[k], gains)
+        wl, wr = saturate_wheels(*twist_to_wheels(v, w, robot), robot)
+        if accel is not None:
+            wl, wr = limit_wheel_accel(wl, wr, prev_l, prev_r, accel * dt_prev)
+        v, w = wheels_to_twist(wl, wr, robot)
+        out_v[k], out_w[k], out_wl[k], out_wr[k] = v, w, wl, wr
+        prev_l, prev_r = wl, wr
+        if k + 1 < n:
+            dt_prev = t[k + 1] - t[k]
+            pose = step(pose, v, w, dt_prev)
+
+    return {
+        "v": np.array(out_v),
+        "omega": np.array(out_w),
+        "robot_X": np.array(out_x),
+        "robot_Y": np.array(out_y),
+        "robot_theta": np.array(out_th),
+        "wheel_left": np.array(out_wl),
+        "wheel_right": np.array(out_wr),
+    }
+
+
+def label_trial(
+    time,
+    x,
+    y,
+    robot: DiffDriveRobot = DiffDriveRobot(),
+    gains: Gains = Gains(),
+    controller: str = "kanayama",
+    smoothing_s: float = 0.15,
+    window: tuple[float, float] = (2.5, 6.0),
+    window_by: str = "axis",
+) -> tuple[dict, float]:
+    """Label one trial's handle path (time [s], x, y [m] in the walking frame) with robot commands.
+
+    Returns ``(labels, tracking_mse)``. ``labels`` holds one array per sample, in the order of
+    ``hhi_ml.dataset.schema.LABELS``: v [m/s], omega [rad/s], robot_X, robot_Y [m], robot_theta
+    [rad, unwrapped], wheel_left, wheel_right [rad/s], s [m], window [bool].
+
+    s is the arc length of the smoothed reference path from the first sample. window marks the
+    samples kept for learning (the study kept 2.5–6 m): with ``window_by="axis"`` the distance
+    along the walking axis x − x[0], with ``"arc"`` the arc length s, inside [lo, hi].
+
+    tracking_mse = mean over samples of (x_r − x)² + (y_r − y)² [m²], the squared distance
+    between reference and robot. The thesis's per-trial "MSE" (0.03–0.13) is quoted in metres,
+    a unit a squared error does not have, and came from a dynamic V-REP simulation: compare
+    with care.
+    """
+    lo, hi = _window(window)
+    if window_by not in WINDOW_BY:
+        raise HhiError(f"window_by is {window_by!r}, expected one of {', '.join(WINDOW_BY)}")
+    ref = reference_from_path(time, x, y, smoothing_s=smoothing_s)
+    labels = track_reference(time, ref, robot=robot, gains=gains, controller=controller)
+
+    s = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(ref["x_r"]), np.diff(ref["y_r"])))))
+    x = np.asarray(x, dtype=float)
+    along = x - x[0] if window_by == "axis" else s
+    labels["s"] = s
+    labels["window"] = (along >= lo) & (along <= hi)
+
+    squared = (ref["x_r"] - labels["robot_X"]) ** 2 + (ref["y_r"] - labels["robot_Y"]) ** 2
+    return labels, float(np.mean(squared))
+
+
+def _window(window) -> tuple[float, float]:
+    try:
+        lo, hi = (float(w) for w in window)
+    except (TypeError, ValueError):
+        raise HhiError(f"window is {window!r}, expected (lo, hi) in metres") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise HhiError(f"window is ({lo:g}, {hi:g}), expected finite lo < hi in metres")
+    return lo, hi
+
+
+def label_frame(frame, **options) -> tuple["pd.DataFrame", dict[str, float]]:
+    """Label every trial of one participant's canonical frame.
+
+    Returns a copy with the label columns added (replacing any from an earlier labelling) and
+    each trial's tracking MSE keyed ``"<block>-<trial>"``. ``options`` go to :func:`label_trial`.
+    """
+    import pandas as pd
+
+    from hhi_ml.dataset.schema import LABELS
+
+    out = frame.drop(columns=[c for c in LABELS if c in frame]).reset_index(drop=True)
+    columns = {name: np.empty(len(out), dtype=bool if name == "window" else float) for name in LABELS}
+    mse = {}
+    for (block, trial), rows in out.groupby(["block", "trial"], sort=False).indices.items():
+        try:
+            labels, trial_mse = label_trial(out["time"].to_numpy()[rows], out["X"].to_numpy()[rows],
+                                            out["Y"].to_numpy()[rows], **options)
+        except HhiError as exc:
+            raise HhiError(f"block {block} trial {trial}: {exc}") from None
+        for name in LABELS:
+            columns[name][rows] = labels[name]
+        mse[f"{int(block)}-{int(trial)}"] = float(trial_mse)
+    return pd.concat([out, pd.DataFrame(columns)], axis=1), mse
