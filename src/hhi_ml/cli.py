@@ -17,7 +17,13 @@ VERBS = {
     "simulate": "generate a simulated cohort in the canonical format (with ground truth)",
     "label": "add robot velocity labels (Kanayama tracking of the handle path), in place",
     "describe": "per-participant counts, describe() table and Pearson matrix, printed and as CSV",
+    "train": "train a decoder (wrench → twist) for one participant, tracked in MLflow",
+    "eval": "score a stored decoder (model=<run id | runs:/… | models:/…>) on a participant's data",
+    "predict": "write a stored decoder's twist for every sample of a dataset",
 }
+# Verbs that take a *stored* decoder: there `model=` names it (conf/model/ is the group of
+# untrained models, which Hydra would otherwise try to load).
+STORED_MODEL_VERBS = ("eval", "predict")
 
 
 def _usage() -> str:
@@ -50,7 +56,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"hhi-ml {verb}: error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
 
-    sys.argv = [f"hhi-ml {verb}", *argv[1:]]
+    args = argv[1:]
+    if verb in STORED_MODEL_VERBS:
+        args = ["model_uri=" + a.split("=", 1)[1] if a.startswith("model=") else a for a in args]
+    sys.argv = [f"hhi-ml {verb}", *args]
     hydra.main(config_path=str(CONF_DIR), config_name=verb, version_base="1.3")(task)()
 
 

@@ -1,0 +1,9 @@
+# A GRU over history_ms of past wrench; the last hidden state predicts the twist.
+name: gru
+kind: neural
+history_ms: 300
+net: {arch: gru, hidden: 48, layers: 1}
+optimizer: {name: adamw, lr: 0.003, weight_decay: 0.0001}
+batch_size: 256
+max_epochs: 200
+patience: 15

@@ -1,0 +1,4 @@
+# Predicts the training mean: the floor.
+name: mean
+kind: mean
+history_ms: 0

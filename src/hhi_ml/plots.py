@@ -1,0 +1,55 @@
+"""Figures for runs and reports (matplotlib, headless)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from hhi_ml.metrics import r2  # noqa: E402
+
+UNITS = {"v": "m/s", "omega": "rad/s"}
+
+
+def predicted_vs_actual(y_true: np.ndarray, y_pred: np.ndarray, outputs, title: str = ""):
+    """The study's correlation plots: one panel per output, identity line, R² in the title."""
+    fig, axes = plt.subplots(1, len(outputs), figsize=(4.2 * len(outputs), 4), squeeze=False)
+    scores = r2(y_true, y_pred)
+    for i, (ax, out) in enumerate(zip(axes[0], outputs)):
+        ax.scatter(y_true[:, i], y_pred[:, i], s=3, alpha=0.3)
+        lo, hi = np.nanmin(y_true[:, i]), np.nanmax(y_true[:, i])
+        ax.plot([lo, hi], [lo, hi], "k--", lw=1)
+        unit = UNITS.get(out, "")
+        ax.set(xlabel=f"actual {out} [{unit}]", ylabel=f"predicted {out} [{unit}]", title=f"{out}: R² = {scores[i]:.3f}")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def residuals_over_time(time: np.ndarray, y_true: np.ndarray, y_pred: np.ndarray, outputs, title: str = ""):
+    """Actual, predicted and residual against time for one held-out trial."""
+    fig, axes = plt.subplots(len(outputs), 1, figsize=(8, 2.6 * len(outputs)), squeeze=False, sharex=True)
+    for i, (ax, out) in enumerate(zip(axes[:, 0], outputs)):
+        ax.plot(time, y_true[:, i], label="actual", lw=1.2)
+        ax.plot(time, y_pred[:, i], label="predicted", lw=1.2)
+        ax.plot(time, y_pred[:, i] - y_true[:, i], label="residual", lw=0.8, color="grey")
+        ax.set(ylabel=f"{out} [{UNITS.get(out, '')}]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time in trial [s]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def loss_curves(train: list[float], val: list[float], best_epoch: int | None = None, title: str = ""):
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(np.arange(1, len(train) + 1), train, label="train")
+    ax.plot(np.arange(1, len(val) + 1), val, label="validation")
+    if best_epoch is not None and best_epoch >= 0:
+        ax.axvline(best_epoch + 1, color="k", ls=":", lw=1, label="best")
+    ax.set(xlabel="epoch", ylabel="MSE (z-scored)", yscale="log", title=title)
+    ax.legend()
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,1 @@
+"""MLflow: the store, run tags and provenance, decoders as MLflow models and the registry."""

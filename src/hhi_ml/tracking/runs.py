@@ -1,0 +1,105 @@
+"""MLflow runs: one place that points MLflow at the project's store and opens tracked runs.
+
+The tracking URI (SQLite, ``experiments/mlflow.db``) and the artefact root are always passed
+explicitly: MLflow ≥ 3.13 rejects the old ``./mlruns`` file store that it, and Lightning's
+MLFlowLogger, would otherwise fall back to.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+from hhi_ml.errors import HhiError
+
+PACKAGE_ROOT = Path(__file__).resolve().parents[3]
+
+# MLflow and alembic announce every schema migration on a fresh store and draw progress bars
+# for local artefact copies; keep user output to what the workbench says.
+os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+os.environ.setdefault("MLFLOW_DISABLE_TELEMETRY", "true")
+for _name in ("alembic", "mlflow.store.db.utils", "mlflow.tracking.fluent", "mlflow.models.model", "mlflow.pyfunc"):
+    logging.getLogger(_name).setLevel(logging.WARNING)
+
+
+def configure(uri: str, artifacts: str, experiment: str) -> str:
+    """Point MLflow at ``uri``; create ``experiment`` with its artefacts under ``artifacts``. Returns its id."""
+    import mlflow
+
+    if uri.startswith("sqlite:///"):
+        Path(uri.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+    mlflow.set_tracking_uri(uri)
+    client = mlflow.MlflowClient(uri)
+    found = client.get_experiment_by_name(experiment)
+    if found is not None:
+        return found.experiment_id
+    location = Path(artifacts).resolve() / experiment
+    location.mkdir(parents=True, exist_ok=True)
+    try:
+        return client.create_experiment(experiment, artifact_location=location.as_uri())
+    except Exception:  # another worker created it first
+        found = client.get_experiment_by_name(experiment)
+        if found is None:
+            raise
+        return found.experiment_id
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_ROOT, capture_output=True, text=True, timeout=5)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=PACKAGE_ROOT,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, str]:
+    """Nested config → ``{"a.b": "value"}`` for MLflow params (values are truncated at 500 chars)."""
+    flat = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, f"{name}."))
+        else:
+            flat[name] = str(value)[:500]
+    return flat
+
+
+@contextmanager
+def tracked_run(experiment_id: str, run_name: str, tags: Mapping[str, Any], params: Mapping[str, Any] | None = None,
+                parent_run_id: str | None = None) -> Iterator[Any]:
+    """An MLflow run that ends FINISHED, or FAILED (and re-raises) if the body raises."""
+    import mlflow
+
+    all_tags = {k: str(v) for k, v in tags.items()}
+    all_tags["git_commit"] = git_commit()
+    if parent_run_id:
+        all_tags["mlflow.parentRunId"] = parent_run_id
+    run = mlflow.start_run(experiment_id=experiment_id, run_name=run_name, tags=all_tags)
+    try:
+        if params:
+            items = list(flatten(params).items())
+            for i in range(0, len(items), 100):
+                mlflow.log_params(dict(items[i:i + 100]))
+        yield run
+    except BaseException:
+        mlflow.end_run(status="FAILED")
+        raise
+    mlflow.end_run(status="FINISHED")
+
+
+def resolve_model_uri(uri: str) -> str:
+    """A bare run id means that run's decoder; ``runs:/`` and ``models:/`` URIs pass through."""
+    uri = str(uri).strip()
+    if "://" in uri or uri.startswith(("runs:/", "models:/")):
+        return uri
+    if uri and all(c in "0123456789abcdef" for c in uri.lower()):
+        return f"runs:/{uri}/decoder"
+    if os.path.isdir(uri):
+        return uri
+    raise HhiError(f"model={uri!r}: expected a run id, runs:/<id>/decoder, models:/<name>/<version> or a directory")

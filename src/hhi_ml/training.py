@@ -1,0 +1,123 @@
+"""Train one decoder from a composed config, tracked as one MLflow run.
+
+Used by ``hhi-ml train`` and by the study runner, so every trained decoder — single runs,
+grids, sweeps — is logged the same way: named and tagged (participant, inputs, delay_ms, model,
+split, question), with the resolved config, seed, git commit, dataset hash, test metrics,
+plots, and the decoder as an MLflow model.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from hhi_ml.config import to_primitive
+from hhi_ml.dataset.io import dataset_hash
+from hhi_ml.metrics import regression_metrics
+from hhi_ml.models.datamodule import TwistDataModule
+from hhi_ml.models.decoder import Decoder
+from hhi_ml.models.windows import inputs_tag
+
+
+@dataclass
+class TrainResult:
+    run_id: str | None
+    metrics: dict[str, float]
+    decoder: Decoder
+    datamodule: TwistDataModule
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def datamodule_from_config(data: DictConfig) -> TwistDataModule:
+    return TwistDataModule(
+        dataset_dir=str(data.dir), participant=str(data.participant),
+        inputs=data.inputs if isinstance(data.inputs, str) else list(data.inputs),
+        outputs=list(data.outputs), delay_ms=float(data.delay_ms), history_ms=float(data.history_ms),
+        window=bool(data.window), split=to_primitive(data.split), scale_inputs=bool(data.scale_inputs),
+    )
+
+
+def run_tags(cfg: DictConfig, data_hash: str) -> dict[str, Any]:
+    return {
+        "participant": cfg.data.participant,
+        "inputs": inputs_tag(cfg.data.inputs if isinstance(cfg.data.inputs, str) else list(cfg.data.inputs)),
+        "delay_ms": int(round(float(cfg.data.delay_ms))) if float(cfg.data.delay_ms).is_integer() else float(cfg.data.delay_ms),
+        "history_ms": cfg.data.history_ms,
+        "model": cfg.model.name,
+        "split": cfg.data.split.kind,
+        "question": cfg.question,
+        "seed": cfg.seed,
+        "dataset_hash": data_hash,
+    }
+
+
+def default_run_name(tags: dict[str, Any]) -> str:
+    return f"{tags['model']}-{tags['participant']}-{tags['inputs']}-d{tags['delay_ms']}-{tags['split']}-s{tags['seed']}"
+
+
+def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_tags: dict | None = None,
+                  track: bool = True) -> TrainResult:
+    """Fit ``cfg.model`` on ``cfg.data``; score it on the held-out test set; log it all."""
+    torch.set_num_threads(int(cfg.trainer.threads))
+    dm = datamodule_from_config(cfg.data)
+    dm.setup()  # bad data fail here, before a run is opened
+    decoder = Decoder(to_primitive(cfg.model), dm.inputs, dm.outputs, dm.delay_ms, dm.history_ms,
+                      dm.sample_rate_hz, seed=int(cfg.seed), scale_inputs=dm.scale_inputs)
+    decoder.provenance = {"participant": dm.participant, "dataset_dir": str(dm.dataset_dir),
+                          "window": dm.window, "split": dict(dm.split_cfg)}
+    if not track:
+        started = time.perf_counter()
+        decoder.fit(dm, progress=bool(cfg.trainer.progress))
+        metrics = regression_metrics(dm.test.targets, decoder.predict(dm.test.inputs), dm.outputs)
+        return TrainResult(None, metrics, decoder, dm, {"fit_seconds": time.perf_counter() - started})
+
+    import mlflow
+    from lightning.pytorch.loggers import MLFlowLogger
+
+    from hhi_ml import plots
+    from hhi_ml.tracking.models import input_example, log_decoder
+    from hhi_ml.tracking.runs import configure, tracked_run
+
+    data_hash = dataset_hash(dm.dataset_dir)
+    decoder.provenance["dataset_hash"] = data_hash
+    tags = {**run_tags(cfg, data_hash), **(extra_tags or {})}
+    experiment_id = configure(cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment)
+    name = cfg.get("run_name") or default_run_name(tags)
+    with tracked_run(experiment_id, name, tags, params=to_primitive(cfg), parent_run_id=parent_run_id) as run:
+        run_id = run.info.run_id
+        mlflow.log_dict(to_primitive(cfg), "config.json")
+        mlflow.log_dict(dm.describe(), "data.json")
+        logger = MLFlowLogger(tracking_uri=cfg.tracking.uri, run_id=run_id) if decoder.kind == "neural" else None
+        started = time.perf_counter()
+        decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress))
+        fit_seconds = time.perf_counter() - started
+        prediction = decoder.predict(dm.test.inputs)
+        metrics = regression_metrics(dm.test.targets, prediction, dm.outputs)
+        metrics.update(regression_metrics(dm.train.targets, decoder.predict(dm.train.inputs), dm.outputs, "train"))
+        info = {"fit_seconds": fit_seconds, **{f"n_{k}": v for k, v in dm.describe().items()}}
+        if decoder.curves is not None:
+            info.update(epochs=len(decoder.curves.val), best_epoch=decoder.curves.best_epoch + 1)
+        for output, params in decoder.physical_parameters().items():
+            info.update({f"admittance_{output}_{k}": v for k, v in params.items()})
+        mlflow.log_metrics({**metrics, **{k: float(v) for k, v in info.items()}})
+
+        title = f"{tags['model']} · {tags['participant']} · {tags['inputs']} · delay {tags['delay_ms']} ms · {tags['split']} split"
+        figures = {"predicted_vs_actual.png": plots.predicted_vs_actual(dm.test.targets, prediction, dm.outputs, title)}
+        first = dm.test.trial == dm.test.trial[0]
+        figures["residuals_heldout_trial.png"] = plots.residuals_over_time(
+            dm.test.time[first], dm.test.targets[first], prediction[first], dm.outputs, f"held-out trial · {title}")
+        if decoder.curves is not None:
+            figures["loss_curves.png"] = plots.loss_curves(decoder.curves.train, decoder.curves.val,
+                                                           decoder.curves.best_epoch, title)
+        for filename, fig in figures.items():
+            mlflow.log_figure(fig, f"plots/{filename}")
+            plots.plt.close(fig)
+        registered = f"decoder-{cfg.data.participant}" if cfg.tracking.register else None
+        model_uri = log_decoder(decoder, input_example(dm.frame, decoder), registered)
+        info["model_uri"] = model_uri
+    return TrainResult(run_id, metrics, decoder, dm, info)
