@@ -1,0 +1,124 @@
+"""Every model trains a couple of epochs against a temporary MLflow store, loggers on."""
+
+import math
+import os
+import subprocess
+import sys
+
+import mlflow
+import numpy as np
+import pandas as pd
+import pytest
+
+from hhi_ml.config import compose
+from hhi_ml.errors import HhiError
+from hhi_ml.models.datamodule import TwistDataModule
+from hhi_ml.tracking.models import load_decoder
+from hhi_ml.training import train_decoder
+
+MODELS = ["thesis_mlp", "mlp", "lagged_mlp", "tcn", "gru", "mean", "ridge", "admittance"]
+NEURAL = {"thesis_mlp", "mlp", "lagged_mlp", "tcn", "gru"}
+
+
+def _cfg(dataset, tracking, *extra):
+    return compose("train", [f"dataset.dir={dataset}", "data.participant=P01", *tracking, *extra])
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_each_model_is_trained_logged_and_reloaded_exactly(model, labelled_dataset, tracking):
+    extra = [f"model={model}"] + (["model.max_epochs=2"] if model in NEURAL else [])
+    if model in ("tcn", "gru"):
+        extra.append("model.history_ms=100")
+    result = train_decoder(_cfg(labelled_dataset, tracking, *extra))
+    uri = tracking[0].split("=", 1)[1]
+    client = mlflow.MlflowClient(uri)
+    run = client.get_run(result.run_id)
+    assert run.info.status == "FINISHED"
+    for output in ("v", "omega"):
+        for metric in ("r2", "mse", "mae"):
+            value = run.data.metrics[f"test_{metric}_{output}"]
+            assert math.isfinite(value) and value == pytest.approx(result.metrics[f"test_{metric}_{output}"])
+    tags = run.data.tags
+    assert {k: tags[k] for k in ("participant", "inputs", "delay_ms", "model", "split", "question")} == {
+        "participant": "P01", "inputs": "all", "delay_ms": "0", "model": model, "split": "trial", "question": "train"}
+    assert len(tags["dataset_hash"]) == 16 and tags["git_commit"]
+    assert run.data.params["model.name"] == model and run.data.params["seed"] == "0"
+    artifacts = {a.path for a in client.list_artifacts(result.run_id)} | {
+        a.path for a in client.list_artifacts(result.run_id, "plots")}
+    assert {"config.json", "plots/predicted_vs_actual.png", "plots/residuals_heldout_trial.png"} <= artifacts
+    if model in NEURAL:
+        # Lightning's MLFlowLogger wrote the per-epoch curve into this same run
+        assert len(client.get_metric_history(result.run_id, "val_loss")) == 2
+        assert "plots/loss_curves.png" in artifacts
+    # the logged model reproduces the trained decoder's predictions exactly
+    reloaded = load_decoder(f"runs:/{result.run_id}/decoder")
+    test_inputs = result.datamodule.test.inputs
+    np.testing.assert_array_equal(reloaded.predict(test_inputs), result.decoder.predict(test_inputs))
+    assert reloaded.provenance["participant"] == "P01"
+    # …and so does the generic MLflow pyfunc on a raw wrench stream
+    frame = result.datamodule.frame
+    trial = frame[(frame["block"] == 1) & (frame["trial"] == 1)].reset_index(drop=True)
+    served = mlflow.pyfunc.load_model(f"runs:/{result.run_id}/decoder").predict(trial[list(reloaded.inputs)])
+    direct = result.decoder.predict_frame(trial)
+    np.testing.assert_array_equal(served.to_numpy(), direct.to_numpy())
+    assert served.iloc[: reloaded.delay + reloaded.history - 1].isna().all().all()
+
+
+def test_learned_model_beats_the_mean_on_held_out_trials(labelled_dataset, tracking):
+    ridge = train_decoder(_cfg(labelled_dataset, tracking, "model=ridge"), track=False)
+    mean = train_decoder(_cfg(labelled_dataset, tracking, "model=mean"), track=False)
+    for output in ("v", "omega"):
+        assert ridge.metrics[f"test_r2_{output}"] > mean.metrics[f"test_r2_{output}"] + 0.1
+        assert mean.metrics[f"test_r2_{output}"] < 0.05  # the training mean is no predictor of new trials
+
+
+def test_scalers_see_the_training_set_only(labelled_dataset):
+    dm = TwistDataModule(str(labelled_dataset), "P01", split={"kind": "trial", "seed": 0})
+    dm.setup()
+    flat = dm.train.inputs.reshape(-1, 6)
+    np.testing.assert_allclose(dm.input_scaler.mean, flat.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(dm.output_scaler.std, dm.train.targets.std(0), rtol=1e-5)
+    assert not np.allclose(dm.input_scaler.mean, dm.test.inputs.reshape(-1, 6).mean(0), rtol=1e-3)
+    trials = [set(np.unique(p.trial)) for p in (dm.train, dm.val, dm.test)]
+    assert not (trials[0] & trials[2]) and not (trials[1] & trials[2]) and not (trials[0] & trials[1])
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["data.inputs=[Fx,Fq]"], "no column Fq in the dataset"),
+        (["data.delay_ms=20000"], "longer than block 1 trial"),
+        (["data.split.test=0.9"], "set is empty"),
+        (["data.participant=P09"], "unknown participant P09"),
+    ],
+)
+def test_bad_requests_are_clear_errors(labelled_dataset, tracking, extra, message):
+    with pytest.raises(HhiError, match=message):
+        train_decoder(_cfg(labelled_dataset, tracking, "model=mean", *extra))
+
+
+def test_cli_train_prints_run_id_last_and_eval_scores_it(labelled_dataset, tmp_path):
+    env = {**os.environ, "HHI_ML_ROOT": str(tmp_path)}
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    base = [sys.executable, "-m", "hhi_ml.cli"]
+    train = subprocess.run([*base, "train", f"dataset.dir={labelled_dataset}", "data.participant=P01", "model=ridge",
+                            "data.delay_ms=50", f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
+    assert train.returncode == 0, train.stderr
+    last = train.stdout.strip().splitlines()[-1]
+    assert last.startswith("run_id=")
+    run_id = last.removeprefix("run_id=")
+    assert mlflow.MlflowClient(uri).get_run(run_id).data.tags["delay_ms"] == "50"
+    ev = subprocess.run([*base, "eval", f"model={run_id}", "participant=P02", f"dataset.dir={labelled_dataset}",
+                         f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
+    assert ev.returncode == 0, ev.stderr
+    assert "trained on P01, scored on P02 (all" in ev.stdout
+    out = tmp_path / "pred.parquet"
+    pr = subprocess.run([*base, "predict", f"model=runs:/{run_id}/decoder", f"dataset.dir={labelled_dataset}",
+                         f"tracking.uri={uri}", f"out={out}"], capture_output=True, text=True, env=env)
+    assert pr.returncode == 0, pr.stderr
+    predictions = pd.read_parquet(out)
+    assert {"v_pred", "omega_pred", "v", "participant"} <= set(predictions.columns)
+    assert set(predictions["participant"]) == {"P01", "P02"}
+    bad = subprocess.run([*base, "eval", "model=0123abcd", "participant=P01", f"dataset.dir={labelled_dataset}",
+                          f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "cannot load" in bad.stderr
