@@ -8,7 +8,8 @@ defaults:
 
 model_uri: ???          # `hhi-ml eval model=…` sets this (conf/model/ is the group of untrained models)
 seed: 0
-participant: ???         # whose data to score on
+data:
+  participant: ???       # whose data to score on
 subset: auto             # auto: the test split for the decoder's own participant, all trials otherwise | test | all
 question: eval
 hydra:

@@ -10,7 +10,8 @@ defaults:
 
 seed: 0
 question: train          # tag: which study question a run belongs to
-run_name: null           # default: <model>-<participant>-<inputs>-d<delay_ms>
+run_name: null           # default: <model>-<participant>-<inputs>-d<delay_ms>-<split>-s<seed>
+init_from: null          # fine-tune a stored decoder (run id / runs:/ / models:/) instead of starting afresh
 hydra:
   job:
     name: train

@@ -13,4 +13,5 @@ split:
   folds: 5               # kfold only
   fold: 0                # kfold only
   seed: ${seed}
+limit_s: null            # learn from only the first limit_s seconds of training data (adaptation)
 scale_inputs: true       # z-score inputs with training statistics (outputs are always z-scored)

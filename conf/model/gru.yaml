@@ -7,3 +7,4 @@ optimizer: {name: adamw, lr: 0.003, weight_decay: 0.0001}
 batch_size: 256
 max_epochs: 200
 patience: 15
+min_delta: 0.001         # an epoch counts as better only by this much (z-scored MSE)

@@ -9,3 +9,4 @@ optimizer: {name: rmsprop, lr: 0.001}
 batch_size: 32
 max_epochs: 3200
 patience: 20
+min_delta: 0.001         # an epoch counts as better only by this much (z-scored MSE)

@@ -3,3 +3,5 @@ uri: ${sqlite_uri:${paths.experiments_dir}/mlflow.db}
 artifacts: ${paths.experiments_dir}/mlartifacts
 experiment: hhi-ml
 register: false          # register the decoder as decoder-<participant>
+log_model: true          # log the decoder as an MLflow model (grids of hundreds may turn it off)
+log_plots: true          # predicted-vs-actual, residual and loss-curve figures

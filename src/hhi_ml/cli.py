@@ -20,6 +20,8 @@ VERBS = {
     "train": "train a decoder (wrench → twist) for one participant, tracked in MLflow",
     "eval": "score a stored decoder (model=<run id | runs:/… | models:/…>) on a participant's data",
     "predict": "write a stored decoder's twist for every sample of a dataset",
+    "compare": "every model × participant on held-out trials and on the study's split: the table",
+    "study": "answer Q0, Q0-1, Q1, Q2 (experiment=…, profile=quick|full) with tracked runs and a report",
 }
 # Verbs that take a *stored* decoder: there `model=` names it (conf/model/ is the group of
 # untrained models, which Hydra would otherwise try to load).

@@ -30,7 +30,10 @@ def compose(config_name: str, overrides: Iterable[str] = ()) -> DictConfig:
     """Compose a job config outside the CLI (tests, sweeps, the study runner)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
 
+    if GlobalHydra.instance().is_initialized():  # inside `hhi-ml <verb>`: same config dir, reuse it
+        return hydra_compose(config_name=config_name, overrides=list(overrides))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=list(overrides))
 

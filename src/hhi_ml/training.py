@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from hhi_ml.config import to_primitive
 from hhi_ml.dataset.io import dataset_hash
@@ -33,18 +33,53 @@ class TrainResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def participant_of(data: DictConfig):
+    """``data.participant``: one id, or a list of ids to pool."""
+    value = data.participant
+    return [str(p) for p in value] if OmegaConf.is_list(value) else str(value)
+
+
+def participant_tag(data: DictConfig) -> str:
+    value = participant_of(data)
+    return "+".join(value) if isinstance(value, list) else value
+
+
 def datamodule_from_config(data: DictConfig) -> TwistDataModule:
     return TwistDataModule(
-        dataset_dir=str(data.dir), participant=str(data.participant),
+        dataset_dir=str(data.dir), participant=participant_of(data),
         inputs=data.inputs if isinstance(data.inputs, str) else list(data.inputs),
         outputs=list(data.outputs), delay_ms=float(data.delay_ms), history_ms=float(data.history_ms),
         window=bool(data.window), split=to_primitive(data.split), scale_inputs=bool(data.scale_inputs),
+        limit_s=None if data.get("limit_s") is None else float(data.limit_s),
     )
+
+
+SCHEDULE = ("optimizer", "batch_size", "max_epochs", "patience", "min_delta")
+
+
+def fine_tune_start(cfg: DictConfig, dm: TwistDataModule) -> Decoder:
+    """The stored decoder ``cfg.init_from``, set to continue training on ``dm`` with ``cfg.model``'s schedule."""
+    from hhi_ml.errors import HhiError
+    from hhi_ml.tracking.models import load_decoder
+    from hhi_ml.tracking.runs import configure, resolve_model_uri
+
+    configure(cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment)
+    decoder = load_decoder(resolve_model_uri(cfg.init_from))
+    ours = (dm.inputs, dm.outputs, dm.delay, dm.history)
+    theirs = (decoder.inputs, decoder.outputs, decoder.delay, decoder.history)
+    if ours != theirs:
+        raise HhiError(f"init_from={cfg.init_from}: decoder takes inputs/outputs/delay/history {theirs}, "
+                       f"the data here are {ours}")
+    decoder.model = {**decoder.model, **{k: to_primitive(cfg.model)[k] for k in SCHEDULE if k in cfg.model}}
+    decoder.seed = int(cfg.seed)
+    decoder.provenance = {**decoder.provenance, "fine_tuned_from": str(cfg.init_from)}
+    dm.use_scalers(decoder.input_scaler, decoder.output_scaler)
+    return decoder
 
 
 def run_tags(cfg: DictConfig, data_hash: str) -> dict[str, Any]:
     return {
-        "participant": cfg.data.participant,
+        "participant": participant_tag(cfg.data),
         "inputs": inputs_tag(cfg.data.inputs if isinstance(cfg.data.inputs, str) else list(cfg.data.inputs)),
         "delay_ms": int(round(float(cfg.data.delay_ms))) if float(cfg.data.delay_ms).is_integer() else float(cfg.data.delay_ms),
         "history_ms": cfg.data.history_ms,
@@ -66,20 +101,23 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
     torch.set_num_threads(int(cfg.trainer.threads))
     dm = datamodule_from_config(cfg.data)
     dm.setup()  # bad data fail here, before a run is opened
-    decoder = Decoder(to_primitive(cfg.model), dm.inputs, dm.outputs, dm.delay_ms, dm.history_ms,
-                      dm.sample_rate_hz, seed=int(cfg.seed), scale_inputs=dm.scale_inputs)
-    decoder.provenance = {"participant": dm.participant, "dataset_dir": str(dm.dataset_dir),
+    warm = bool(cfg.get("init_from"))
+    if warm:
+        decoder = fine_tune_start(cfg, dm)
+    else:
+        decoder = Decoder(to_primitive(cfg.model), dm.inputs, dm.outputs, dm.delay_ms, dm.history_ms,
+                          dm.sample_rate_hz, seed=int(cfg.seed), scale_inputs=dm.scale_inputs)
+    decoder.provenance = {**decoder.provenance, "participant": dm.participant, "dataset_dir": str(dm.dataset_dir),
                           "window": dm.window, "split": dict(dm.split_cfg)}
     if not track:
         started = time.perf_counter()
-        decoder.fit(dm, progress=bool(cfg.trainer.progress))
+        decoder.fit(dm, progress=bool(cfg.trainer.progress), warm_start=warm)
         metrics = regression_metrics(dm.test.targets, decoder.predict(dm.test.inputs), dm.outputs)
         return TrainResult(None, metrics, decoder, dm, {"fit_seconds": time.perf_counter() - started})
 
     import mlflow
     from lightning.pytorch.loggers import MLFlowLogger
 
-    from hhi_ml import plots
     from hhi_ml.tracking.models import input_example, log_decoder
     from hhi_ml.tracking.runs import configure, tracked_run
 
@@ -94,7 +132,7 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
         mlflow.log_dict(dm.describe(), "data.json")
         logger = MLFlowLogger(tracking_uri=cfg.tracking.uri, run_id=run_id) if decoder.kind == "neural" else None
         started = time.perf_counter()
-        decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress))
+        decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress), warm_start=warm)
         fit_seconds = time.perf_counter() - started
         prediction = decoder.predict(dm.test.inputs)
         metrics = regression_metrics(dm.test.targets, prediction, dm.outputs)
@@ -106,18 +144,28 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
             info.update({f"admittance_{output}_{k}": v for k, v in params.items()})
         mlflow.log_metrics({**metrics, **{k: float(v) for k, v in info.items()}})
 
-        title = f"{tags['model']} · {tags['participant']} · {tags['inputs']} · delay {tags['delay_ms']} ms · {tags['split']} split"
-        figures = {"predicted_vs_actual.png": plots.predicted_vs_actual(dm.test.targets, prediction, dm.outputs, title)}
-        first = dm.test.trial == dm.test.trial[0]
-        figures["residuals_heldout_trial.png"] = plots.residuals_over_time(
-            dm.test.time[first], dm.test.targets[first], prediction[first], dm.outputs, f"held-out trial · {title}")
-        if decoder.curves is not None:
-            figures["loss_curves.png"] = plots.loss_curves(decoder.curves.train, decoder.curves.val,
-                                                           decoder.curves.best_epoch, title)
-        for filename, fig in figures.items():
-            mlflow.log_figure(fig, f"plots/{filename}")
-            plots.plt.close(fig)
-        registered = f"decoder-{cfg.data.participant}" if cfg.tracking.register else None
-        model_uri = log_decoder(decoder, input_example(dm.frame, decoder), registered)
-        info["model_uri"] = model_uri
+        if cfg.tracking.get("log_plots", True):
+            _log_plots(decoder, dm, prediction, tags)
+        registered = f"decoder-{participant_tag(cfg.data)}" if cfg.tracking.register else None
+        if cfg.tracking.get("log_model", True) or registered:
+            info["model_uri"] = log_decoder(decoder, input_example(dm.frame, decoder), registered)
     return TrainResult(run_id, metrics, decoder, dm, info)
+
+
+def _log_plots(decoder: Decoder, dm: TwistDataModule, prediction, tags) -> None:
+    """Predicted vs actual, residuals over one held-out trial, and loss curves, as run artefacts."""
+    import mlflow
+
+    from hhi_ml import plots
+
+    title = f"{tags['model']} · {tags['participant']} · {tags['inputs']} · delay {tags['delay_ms']} ms · {tags['split']} split"
+    figures = {"predicted_vs_actual.png": plots.predicted_vs_actual(dm.test.targets, prediction, dm.outputs, title)}
+    first = dm.test.trial == dm.test.trial[0]
+    figures["residuals_heldout_trial.png"] = plots.residuals_over_time(
+        dm.test.time[first], dm.test.targets[first], prediction[first], dm.outputs, f"held-out trial · {title}")
+    if decoder.curves is not None:
+        figures["loss_curves.png"] = plots.loss_curves(decoder.curves.train, decoder.curves.val,
+                                                       decoder.curves.best_epoch, title)
+    for filename, fig in figures.items():
+        mlflow.log_figure(fig, f"plots/{filename}")
+        plots.plt.close(fig)

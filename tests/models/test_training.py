@@ -108,7 +108,7 @@ def test_cli_train_prints_run_id_last_and_eval_scores_it(labelled_dataset, tmp_p
     assert last.startswith("run_id=")
     run_id = last.removeprefix("run_id=")
     assert mlflow.MlflowClient(uri).get_run(run_id).data.tags["delay_ms"] == "50"
-    ev = subprocess.run([*base, "eval", f"model={run_id}", "participant=P02", f"dataset.dir={labelled_dataset}",
+    ev = subprocess.run([*base, "eval", f"model={run_id}", "data.participant=P02", f"dataset.dir={labelled_dataset}",
                          f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
     assert ev.returncode == 0, ev.stderr
     assert "trained on P01, scored on P02 (all" in ev.stdout
@@ -119,6 +119,6 @@ def test_cli_train_prints_run_id_last_and_eval_scores_it(labelled_dataset, tmp_p
     predictions = pd.read_parquet(out)
     assert {"v_pred", "omega_pred", "v", "participant"} <= set(predictions.columns)
     assert set(predictions["participant"]) == {"P01", "P02"}
-    bad = subprocess.run([*base, "eval", "model=0123abcd", "participant=P01", f"dataset.dir={labelled_dataset}",
+    bad = subprocess.run([*base, "eval", "model=0123abcd", "data.participant=P01", f"dataset.dir={labelled_dataset}",
                           f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "cannot load" in bad.stderr

@@ -1,4 +1,4 @@
-"""``hhi-ml eval model=<uri> participant=P…``: score a stored decoder on a participant's data.
+"""``hhi-ml eval model=<uri> data.participant=P…``: score a stored decoder on a participant's data.
 
 On the decoder's own participant (``subset=auto``) it is scored on the held-out test trials of
 its own split, rebuilt from its provenance; on anyone else's data, on all their trials.
@@ -45,7 +45,7 @@ def run(cfg: DictConfig) -> str:
     experiment_id = configure(cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment)
     decoder = load_decoder(uri)
     directory = Path(cfg.dataset.dir)
-    participant = resolve_participants(read_manifest(directory), [str(cfg.participant)], f"participant in {directory}")[0]
+    participant = resolve_participants(read_manifest(directory), [str(cfg.data.participant)], f"data.participant in {directory}")[0]
     metrics, n, used = score(decoder, str(directory), participant, str(cfg.subset))
     trained_on = decoder.provenance.get("participant", "unknown")
     tags = {"participant": participant, "trained_on": trained_on, "model": decoder.model.get("name"),

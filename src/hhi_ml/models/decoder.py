@@ -81,13 +81,24 @@ class Decoder:
             raise HhiError(f"model.drives names none of data.outputs ({', '.join(self.outputs)})")
         return Admittance(drives, dt=1.0 / self.sample_rate_hz)
 
-    def fit(self, datamodule, *, logger=None, progress: bool = False) -> "Decoder":
-        """Fit on a set-up :class:`~hhi_ml.models.datamodule.TwistDataModule` (its scalers come along)."""
+    def fit(self, datamodule, *, logger=None, progress: bool = False, warm_start: bool = False) -> "Decoder":
+        """Fit on a set-up :class:`~hhi_ml.models.datamodule.TwistDataModule` (its scalers come along).
+
+        ``warm_start`` continues from the current network (fine-tuning) with this decoder's
+        training schedule; the DataModule must then serve data with this decoder's scalers.
+        """
         dm = datamodule
-        # Statistics of the training set only (fitted by the DataModule): the test set is never seen.
-        self.input_scaler, self.output_scaler = dm.input_scaler, dm.output_scaler
-        torch.manual_seed(self.seed)  # the network's initial weights
-        self.estimator = self._build()
+        if warm_start:
+            if self.kind != "neural" or self.estimator is None:
+                raise HhiError(f"fine-tuning needs a trained neural decoder (this one is {self.kind!r})")
+            self.estimator.train()  # a loaded decoder is in eval mode
+            self.estimator.hparams.optimizer = dict(self.model["optimizer"])
+            self.estimator.hparams.batch_size = int(self.model["batch_size"])
+        else:
+            # Statistics of the training set only (fitted by the DataModule): the test set is never seen.
+            self.input_scaler, self.output_scaler = dm.input_scaler, dm.output_scaler
+            torch.manual_seed(self.seed)  # the network's initial weights
+            self.estimator = self._build()
         if self.kind == "neural":
             from hhi_ml.models.lightning import fit_module
 

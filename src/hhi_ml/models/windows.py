@@ -59,6 +59,10 @@ class Windows:
     def subset(self, index: np.ndarray) -> "Windows":
         return Windows(self.inputs[index], self.targets[index], self.trial[index], self.row[index], self.time[index])
 
+    @staticmethod
+    def concatenate(parts: list["Windows"]) -> "Windows":
+        return Windows(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("inputs", "targets", "trial", "row", "time")))
+
 
 def make_windows(
     frame: pd.DataFrame,

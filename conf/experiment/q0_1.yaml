@@ -1,0 +1,4 @@
+# @package _global_
+# Only question Q0_1.
+study:
+  questions: [q0_1]

@@ -1,0 +1,4 @@
+# @package _global_
+# Only question Q2.
+study:
+  questions: [q2]

@@ -1,0 +1,16 @@
+# @package study
+# The full study (`make study`): every axis subset, 3 seeds on the coarse delay grid, a 10 ms grid.
+defaults:
+  - quick
+  - _self_
+name: default
+q0_1:
+  subsets: [all, planar, minus_Fx, minus_Fy, minus_Fz, minus_Tx, minus_Ty, minus_Tz,
+            only_Fx, only_Fy, only_Fz, only_Tx, only_Ty, only_Tz]
+q1:
+  adapt_seconds: [2, 5, 10, 30, 60, 120, all]
+q2:
+  seeds: [0, 1, 2]
+  folds: 3
+  fine_step_ms: 10
+  fine_seeds: [0]

@@ -1,0 +1,62 @@
+"""``hhi-ml study experiment=… profile=…``: answer Q0–Q2 with tracked decoders; write the report."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from hhi_ml.errors import HhiError
+from hhi_ml.study import q0, q0_1, q1, q2
+from hhi_ml.study.context import StudyContext
+from hhi_ml.study.report import write_report
+
+QUESTIONS = ("q0", "q0_1", "q1", "q2")
+
+
+def run(cfg: DictConfig) -> Path:
+    questions = [str(q) for q in cfg.study.questions]
+    unknown = [q for q in questions if q not in QUESTIONS]
+    if unknown:
+        raise HhiError(f"study.questions: unknown {', '.join(unknown)} (expected {', '.join(QUESTIONS)})")
+    started = time.perf_counter()
+
+    def log(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.0f} s] {message}", flush=True)
+
+    ctx = StudyContext(cfg, log=log)
+    log(f"study {cfg.study.name}: {', '.join(questions)} on {len(ctx.participants)} participants "
+        f"({ctx.dataset_dir}); decoder {ctx.model_name}, {ctx.split_kind} split")
+    sections, q0_rows = [], None
+    for question in questions:
+        parent = ctx.study.parent(question)
+        try:
+            if question in ("q0", "q1") and q0_rows is None:
+                q0_rows = ctx.study.train("q0", ctx.per_participant_jobs(), describe="one decoder per participant")
+            if question == "q0":
+                section = q0.run(ctx)
+            elif question == "q0_1":
+                section = q0_1.run(ctx)
+            elif question == "q1":
+                section = q1.run(ctx, q0_rows)
+            else:
+                section = q2.run(ctx)
+        except BaseException:
+            ctx.study.finish(question, "FAILED")
+            raise
+        ctx.study.client.log_text(parent, section.markdown, f"report_{question}.md")
+        for figure in section.figures:
+            ctx.study.client.log_artifact(parent, str(figure), "figures")
+        ctx.study.finish(question)
+        sections.append(section)
+        log(f"{question} done")
+    if q0_rows is not None and "q0" not in questions:
+        ctx.study.finish("q0")  # trained for Q1's matrix only
+    report, results = write_report(ctx, sections)
+    for question in questions:
+        ctx.study.client.log_artifact(ctx.study.parent(question), str(report))
+        ctx.study.client.log_artifact(ctx.study.parent(question), str(results))
+        ctx.study.finish(question)
+    log(f"{ctx.study.trained} decoders trained; report → {report}")
+    return report

@@ -1,0 +1,109 @@
+"""What every question of a study shares: the config, the data, the runner and the output folder."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from omegaconf import DictConfig
+
+from hhi_ml.config import to_primitive
+from hhi_ml.dataset.io import DatasetManifest, dataset_hash, read_manifest, read_participant, resolve_participants
+from hhi_ml.study.runner import Job, Study
+
+
+def overrides_from(prefix: str, value: Any) -> list[str]:
+    """Hydra overrides that reproduce a (nested) config value exactly: ``model.net.hidden=[128,128]``."""
+    if isinstance(value, dict):
+        out = []
+        for key, item in value.items():
+            out += overrides_from(f"{prefix}.{key}", item)
+        return out
+    return [f"{prefix}={_literal(value)}"]
+
+
+def _literal(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_literal(v) for v in value) + "]"
+    if isinstance(value, str):
+        return value if value.replace("_", "").replace("-", "").replace(".", "").isalnum() else f"'{value}'"
+    return repr(value)
+
+
+@dataclass
+class Section:
+    """One question's outcome: machine-readable results, report markdown, figures written."""
+
+    question: str
+    results: dict[str, Any]
+    markdown: str
+    figures: list[Path] = field(default_factory=list)
+
+
+class StudyContext:
+    def __init__(self, cfg: DictConfig, log=print):
+        self.cfg, self.log = cfg, log
+        self.dataset_dir = Path(cfg.dataset.dir)
+        self.manifest: DatasetManifest = read_manifest(self.dataset_dir)
+        self.participants = resolve_participants(self.manifest, cfg.study.participants,
+                                                 f"study.participants in {self.dataset_dir}")
+        self.out = Path(cfg.out)
+        self.figures = self.out / "figures"
+        self.figures.mkdir(parents=True, exist_ok=True)
+        self.data_hash = dataset_hash(self.dataset_dir)
+        model = to_primitive(cfg.model)
+        data = to_primitive(cfg.data)
+        # Everything that defines a decoder, passed to every job so each composes the study's
+        # own model and data settings (including the user's overrides) on top of conf/train.yaml.
+        self.common = [
+            f"dataset.dir={self.dataset_dir}", f"model={model['name']}", *overrides_from("model", model),
+            f"data.window={_literal(data['window'])}", f"data.outputs={_literal(data['outputs'])}",
+            f"data.scale_inputs={_literal(data['scale_inputs'])}", f"data.split.kind={data['split']['kind']}",
+            f"data.split.test={data['split']['test']}", f"data.split.val={data['split']['val']}",
+            f"tracking.uri={cfg.tracking.uri}", f"tracking.artifacts={cfg.tracking.artifacts}",
+            f"tracking.experiment={cfg.tracking.experiment}", "trainer.threads=1",
+        ]
+        self.study = Study(str(cfg.study.name), cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment,
+                           self.common, self.data_hash, cfg.study.n_jobs, log=log)
+        self.started = time.perf_counter()
+        self._frames: dict[str, pd.DataFrame] = {}
+
+    @property
+    def model_name(self) -> str:
+        return str(self.cfg.model.name)
+
+    @property
+    def split_kind(self) -> str:
+        return str(self.cfg.data.split.kind)
+
+    def frame(self, participant: str) -> pd.DataFrame:
+        if participant not in self._frames:
+            self._frames[participant] = read_participant(self.dataset_dir, participant, labelled=True,
+                                                         manifest=self.manifest)
+        return self._frames[participant]
+
+    def truth(self, participant: str) -> dict[str, Any]:
+        return self.manifest.participants[participant].get("truth", {})
+
+    def per_participant_jobs(self, **extra) -> list[Job]:
+        """The default decoder of each participant (Q0's; reused by Q0-1 and Q1)."""
+        return [Job([f"data.participant={p}", "data.delay_ms=0", f"seed={self.cfg.seed}",
+                     "tracking.log_model=true", *[f"{k}={v}" for k, v in extra.items()]], {"participant": p})
+                for p in self.participants]
+
+    def figure(self, fig, name: str) -> Path:
+        from hhi_ml import plots
+        from hhi_ml.io_utils import atomic_path
+
+        path = self.figures / name
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plots.plt.close(fig)
+        return path
