@@ -8,7 +8,7 @@ HHI := $(BIN)/hhi-ml
 ARGS ?=
 
 .DEFAULT_GOAL := help
-.PHONY: help install run test bench simulate label describe ui clean
+.PHONY: help install run test bench simulate label describe study sweep ui clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -23,10 +23,12 @@ $(STAMP): pyproject.toml requirements.lock
 
 install: $(STAMP) ## create .venv and install the pinned dependencies
 
-run: $(STAMP) ## the main job on the embedded default: simulate, label and describe the cohort
+run: $(STAMP) ## the main job on the default cohort: simulate, label, describe, then the study's quick profile
 	@start=$$(date +%s%N); \
-	$(HHI) simulate $(ARGS) && $(HHI) label $(ARGS) && $(HHI) describe $(ARGS) && \
-	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s"
+	$(HHI) simulate && $(HHI) label && $(HHI) describe && \
+	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: cohort simulated, labelled and described in $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s" && \
+	$(HHI) study profile=quick experiment=all $(ARGS) && \
+	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s in all; report: experiments/study/quick/report.md"
 
 simulate: $(STAMP) ## hhi-ml simulate (ARGS="seed=1 cohort.participants=3")
 	$(HHI) simulate $(ARGS)
@@ -36,6 +38,14 @@ label: $(STAMP) ## hhi-ml label
 
 describe: $(STAMP) ## hhi-ml describe
 	$(HHI) describe $(ARGS)
+
+study: $(STAMP) ## the full study (Q0, Q0-1, Q1, Q2) on the default cohort; ARGS="experiment=q2" etc.
+	@test -f data/sim/dataset.json || { $(HHI) simulate && $(HHI) label; }
+	$(HHI) study profile=full experiment=all $(ARGS)
+
+sweep: $(STAMP) ## an Optuna sweep of the decoder's hyperparameters (resumable; ARGS="sweep.n_trials=40")
+	@test -f data/sim/dataset.json || { $(HHI) simulate && $(HHI) label; }
+	$(HHI) sweep $(ARGS)
 
 test: $(STAMP) ## the test suite (what CI runs)
 	$(BIN)/python -m pytest -q $(ARGS)

@@ -7,6 +7,7 @@ defaults:
   - tracking: default
   - hydra: default
   - _self_
+  - experiment: null     # experiment=<file in conf/experiment/> overrides a few keys (e.g. best_<sweep>)
 
 seed: 0
 question: train          # tag: which study question a run belongs to

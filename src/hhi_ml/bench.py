@@ -157,11 +157,11 @@ def bench_thesis_full():
     plain, naive = _naive_epoch_seconds(x, y)
     print(f"baselines per epoch ({len(x)} samples, batch 32): plain PyTorch loop {plain:.3f} s, naive Lightning "
           f"DataLoader {naive:.3f} s → 3200 epochs ≈ {plain * 3200:.0f} s and ≈ {naive * 3200:.0f} s (extrapolated)")
-    full = _train("thesis_mlp", "model.patience=null")
+    full = _train("thesis_mlp", "model.patience=null", "model.restore_best=false")  # the study's run
     for o in early.decoder.outputs:
         a, b = early.metrics[f"test_r2_{o}"], full.metrics[f"test_r2_{o}"]
         print(f"thesis_mlp R² {o}: early-stopped {a:.3f} in {early.info['fit_seconds']:.1f} s "
-              f"({len(early.decoder.curves.val)} epochs) vs full 3200 epochs {b:.3f} in "
+              f"({len(early.decoder.curves.val)} epochs) vs the study's full 3200 epochs (last weights) {b:.3f} in "
               f"{full.info['fit_seconds']:.0f} s (difference {a - b:+.3f}; target: within 0.02 or better)")
 
 

@@ -22,6 +22,7 @@ VERBS = {
     "predict": "write a stored decoder's twist for every sample of a dataset",
     "compare": "every model × participant on held-out trials and on the study's split: the table",
     "study": "answer Q0, Q0-1, Q1, Q2 (experiment=…, profile=quick|full) with tracked runs and a report",
+    "sweep": "tune a decoder's hyperparameters with Optuna (TPE, median pruning), resumable; writes experiment/best_<name>.yaml",
 }
 # Verbs that take a *stored* decoder: there `model=` names it (conf/model/ is the group of
 # untrained models, which Hydra would otherwise try to load).

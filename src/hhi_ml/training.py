@@ -96,8 +96,11 @@ def default_run_name(tags: dict[str, Any]) -> str:
 
 
 def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_tags: dict | None = None,
-                  track: bool = True) -> TrainResult:
-    """Fit ``cfg.model`` on ``cfg.data``; score it on the held-out test set; log it all."""
+                  track: bool = True, callbacks: list | None = None) -> TrainResult:
+    """Fit ``cfg.model`` on ``cfg.data``; score it on the held-out test set; log it all.
+
+    ``callbacks`` are extra Lightning callbacks for neural decoders (an Optuna pruner, say).
+    """
     torch.set_num_threads(int(cfg.trainer.threads))
     dm = datamodule_from_config(cfg.data)
     dm.setup()  # bad data fail here, before a run is opened
@@ -111,7 +114,7 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
                           "window": dm.window, "split": dict(dm.split_cfg)}
     if not track:
         started = time.perf_counter()
-        decoder.fit(dm, progress=bool(cfg.trainer.progress), warm_start=warm)
+        decoder.fit(dm, progress=bool(cfg.trainer.progress), warm_start=warm, callbacks=callbacks)
         metrics = regression_metrics(dm.test.targets, decoder.predict(dm.test.inputs), dm.outputs)
         return TrainResult(None, metrics, decoder, dm, {"fit_seconds": time.perf_counter() - started})
 
@@ -132,7 +135,8 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
         mlflow.log_dict(dm.describe(), "data.json")
         logger = MLFlowLogger(tracking_uri=cfg.tracking.uri, run_id=run_id) if decoder.kind == "neural" else None
         started = time.perf_counter()
-        decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress), warm_start=warm)
+        decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress), warm_start=warm,
+                    callbacks=callbacks)
         fit_seconds = time.perf_counter() - started
         prediction = decoder.predict(dm.test.inputs)
         metrics = regression_metrics(dm.test.targets, prediction, dm.outputs)

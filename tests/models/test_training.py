@@ -122,3 +122,37 @@ def test_cli_train_prints_run_id_last_and_eval_scores_it(labelled_dataset, tmp_p
     bad = subprocess.run([*base, "eval", "model=0123abcd", "data.participant=P01", f"dataset.dir={labelled_dataset}",
                           f"tracking.uri={uri}"], capture_output=True, text=True, env=env)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "cannot load" in bad.stderr
+
+
+def test_pooled_participants_keep_their_trials_apart(labelled_dataset):
+    one = TwistDataModule(str(labelled_dataset), "P01")
+    both = TwistDataModule(str(labelled_dataset), ["P01", "P02"])
+    one.setup(), both.setup()
+    assert both.participant == "P01+P02"
+    assert len(np.unique(both.all.trial)) == 2 * len(np.unique(one.all.trial))
+    assert len(both.all) > len(one.all)
+
+
+def test_limit_s_learns_from_the_first_seconds_of_training_data_only(labelled_dataset):
+    full = TwistDataModule(str(labelled_dataset), "P01")
+    short = TwistDataModule(str(labelled_dataset), "P01", limit_s=5.0)
+    full.setup(), short.setup()
+    assert len(short.train) == 500 and len(short.val) == 500  # no selection on data it may not see
+    np.testing.assert_array_equal(short.train.row, np.sort(full.train.row)[:500])
+    np.testing.assert_array_equal(short.test.row, full.test.row)  # scored on the same held-out trials
+
+
+def test_fine_tuning_starts_from_the_stored_decoder(labelled_dataset, tracking):
+    base = train_decoder(_cfg(labelled_dataset, tracking, "model=mlp", "model.max_epochs=2"))
+    tuned = train_decoder(_cfg(labelled_dataset, tracking, "model=mlp", f"init_from={base.run_id}",
+                               "data.limit_s=5", "model.max_epochs=1", "model.patience=null",
+                               "tracking.log_model=false"))
+    assert tuned.decoder.provenance["fine_tuned_from"] == base.run_id
+    assert tuned.datamodule.input_scaler is base.decoder.input_scaler or np.array_equal(
+        tuned.datamodule.input_scaler.mean, base.decoder.input_scaler.mean)
+    before = base.decoder.predict(base.datamodule.test.inputs)
+    after = tuned.decoder.predict(base.datamodule.test.inputs)
+    assert not np.array_equal(before, after)  # it trained …
+    assert np.corrcoef(before[:, 0], after[:, 0])[0, 1] > 0.5  # … from the stored weights, not afresh
+    with pytest.raises(HhiError, match="decoder takes inputs/outputs/delay/history"):
+        train_decoder(_cfg(labelled_dataset, tracking, "model=mlp", f"init_from={base.run_id}", "data.inputs=planar"))

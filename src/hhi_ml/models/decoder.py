@@ -81,7 +81,8 @@ class Decoder:
             raise HhiError(f"model.drives names none of data.outputs ({', '.join(self.outputs)})")
         return Admittance(drives, dt=1.0 / self.sample_rate_hz)
 
-    def fit(self, datamodule, *, logger=None, progress: bool = False, warm_start: bool = False) -> "Decoder":
+    def fit(self, datamodule, *, logger=None, progress: bool = False, warm_start: bool = False,
+            callbacks: list | None = None) -> "Decoder":
         """Fit on a set-up :class:`~hhi_ml.models.datamodule.TwistDataModule` (its scalers come along).
 
         ``warm_start`` continues from the current network (fine-tuning) with this decoder's
@@ -106,7 +107,8 @@ class Decoder:
             self.curves = fit_module(
                 self.estimator, dm, max_epochs=int(self.model["max_epochs"]),
                 patience=None if patience is None else int(patience),
-                min_delta=float(self.model.get("min_delta", 0.0)), logger=logger, progress=progress)
+                min_delta=float(self.model.get("min_delta", 0.0)), logger=logger, progress=progress,
+                callbacks=callbacks, restore_best=bool(self.model.get("restore_best", True)))
             self.estimator.eval()
         else:
             x, y = dm.scaled(dm.train)

@@ -74,9 +74,11 @@ class DecoderModule(L.LightningModule):
 
 
 class LossCurves(Callback):
-    """Keeps the per-epoch losses (for plots) and the weights of the best validation epoch."""
+    """Keeps the per-epoch losses (for plots) and the weights of the best validation epoch,
+    restored at the end unless ``restore_best`` is false (the study kept its last epoch's)."""
 
-    def __init__(self):
+    def __init__(self, restore_best: bool = True):
+        self.restore_best = restore_best
         self.train, self.val = [], []
         self.best, self.best_state, self.best_epoch = float("inf"), None, -1
 
@@ -94,15 +96,19 @@ class LossCurves(Callback):
             self.best_state = copy.deepcopy(module.state_dict())
 
     def on_fit_end(self, trainer, module):
-        if self.best_state is not None:
+        if self.restore_best and self.best_state is not None:
             module.load_state_dict(self.best_state)
 
 
 def fit_module(module: DecoderModule, datamodule: L.LightningDataModule, *, max_epochs: int,
-               patience: int | None, min_delta: float = 0.0, logger=None, progress: bool = False) -> LossCurves:
-    """Fit in memory; ``patience=None`` spends the whole epoch budget (the study's protocol)."""
-    curves = LossCurves()
-    callbacks = [curves]
+               patience: int | None, min_delta: float = 0.0, logger=None, progress: bool = False,
+               callbacks: list[Callback] | None = None, restore_best: bool = True) -> LossCurves:
+    """Fit in memory; ``patience=None`` spends the whole epoch budget (the study's protocol).
+
+    Extra ``callbacks`` (e.g. an Optuna pruner reading ``val_loss``) join the run.
+    """
+    curves = LossCurves(restore_best)
+    callbacks = [curves, *(callbacks or [])]
     if patience is not None:
         callbacks.append(EarlyStopping(monitor="val_loss", patience=int(patience), min_delta=min_delta, mode="min"))
     trainer = L.Trainer(
