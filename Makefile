@@ -28,7 +28,7 @@ run: $(STAMP) ## the main job on the default cohort: simulate, label, describe, 
 	$(HHI) simulate && $(HHI) label && $(HHI) describe && \
 	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: cohort simulated, labelled and described in $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s" && \
 	$(HHI) study profile=quick experiment=all $(ARGS) && \
-	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s in all; report: experiments/study/quick/report.md"
+	ms=$$(( ($$(date +%s%N) - start) / 1000000 )) && echo "make run: $$((ms / 1000)).$$(printf %03d $$((ms % 1000))) s in all; report: experiments/quick/report.md"
 
 simulate: $(STAMP) ## hhi-ml simulate (ARGS="seed=1 cohort.participants=3")
 	$(HHI) simulate $(ARGS)

@@ -12,7 +12,7 @@ defaults:
   - _self_
 
 seed: 0
-out: ${paths.experiments_dir}/study/${study.name}
+out: ${paths.experiments_dir}/${study.name}     # experiments/<study>/report.md, results.json, figures/
 hydra:
   job:
     name: study

@@ -3,7 +3,7 @@
 # conf/train.yaml composed with this config's model/data/dataset/trainer/tracking/paths choices
 # (including any override given here) and the trial's sampled parameters, tracked as a child
 # MLflow run of the sweep's parent run. The best trial becomes conf/experiment/best_<name>.yaml:
-#   hhi-ml train +experiment=best_<name>
+#   hhi-ml train experiment=best_<name>
 defaults:
   - paths: default
   - dataset: sim
@@ -25,10 +25,10 @@ sweep:
   storage: ${sqlite_uri:${paths.experiments_dir}/optuna.db}
   n_trials: ${hparams_search.n_trials}     # total (COMPLETE + PRUNED); a resumed sweep runs only the rest
   base_overrides: []     # extra conf/train.yaml overrides for every trial, e.g. [model.max_epochs=100]
-  best_dir: null         # where best_<name>.yaml goes; null = conf/experiment (so `+experiment=` finds it)
+  best_dir: null         # where best_<name>.yaml goes; null = conf/experiment (so `experiment=` finds it)
   heartbeat_s: 60        # a worker killed mid-trial: its trial is failed after 2 heartbeats and runs again
 tracking:
-  log_model: false       # trials are for choosing; train the winner with `hhi-ml train +experiment=best_<name>`
+  log_model: false       # trials are for choosing; train the winner with `hhi-ml train experiment=best_<name>`
 hydra:
   job:
     name: sweep

@@ -165,6 +165,26 @@ def bench_thesis_full():
               f"{full.info['fit_seconds']:.0f} s (difference {a - b:+.3f}; target: within 0.02 or better)")
 
 
+@benchmark
+def bench_study():
+    """The whole default study (full profile, mlp) on the default cohort; target ≤ 20 min on 2 cores."""
+    from hhi_ml.commands import study
+    from hhi_ml.config import compose
+
+    tmp = Path(tempfile.mkdtemp(prefix="hhi-bench-study-"))
+    cfg = compose("study", [f"dataset.dir={_default_dataset()}", "profile=full", "experiment=all",
+                            f"tracking.uri=sqlite:///{tmp}/mlflow.db", f"tracking.artifacts={tmp}/artifacts",
+                            f"out={tmp}/out"])
+    started = time.perf_counter()
+    study.run(cfg)
+    elapsed = time.perf_counter() - started
+    import json
+
+    trained = json.loads((tmp / "out" / "results.json").read_text())["_meta"]["decoders_trained"]
+    print(f"study (full profile, mlp, 6 participants): {elapsed / 60:.1f} min, {trained} decoders trained "
+          f"(target ≤ 20 min); report {tmp / 'out' / 'report.md'}")
+
+
 def main(argv: list[str] | None = None) -> None:
     names = list(sys.argv[1:] if argv is None else argv) or list(BENCHMARKS)
     unknown = [n for n in names if n not in BENCHMARKS]

@@ -11,7 +11,9 @@ import os
 from pathlib import Path
 from typing import Any, Iterable
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
+
+from hhi_ml.errors import HhiError
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
@@ -41,3 +43,62 @@ def compose(config_name: str, overrides: Iterable[str] = ()) -> DictConfig:
 def to_primitive(cfg: DictConfig) -> dict[str, Any]:
     """A resolved, plain-dict copy: what goes into checkpoints, run params and manifests."""
     return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False)  # type: ignore[return-value]
+
+
+# Sections a job composed from conf/train.yaml inherits from a study's or sweep's config.
+SHARED = ("paths", "dataset", "data", "model", "trainer", "tracking")
+
+
+def override_value(value: Any) -> str:
+    """A value as Hydra's override grammar reads it back (strings quoted: paths, URLs, ``${…}``)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple, ListConfig)):
+        return "[" + ",".join(override_value(v) for v in value) + "]"
+    if isinstance(value, (dict, DictConfig)):
+        return "{" + ",".join(f"{k}:{override_value(v)}" for k, v in value.items()) + "}"
+    return "'" + str(value).replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def _diff(ours: Any, theirs: Any, prefix: str) -> list[str]:
+    if isinstance(ours, dict) and isinstance(theirs, dict):
+        out = []
+        for key, value in ours.items():
+            name = f"{prefix}.{key}"
+            if key not in theirs:
+                out.append(f"+{name}={override_value(value)}")
+            else:
+                out.extend(_diff(value, theirs[key], name))
+        return out
+    return [] if ours == theirs and type(ours) is type(theirs) else [f"{prefix}={override_value(ours)}"]
+
+
+def model_choice(cfg: DictConfig) -> str:
+    name = str(cfg.model.name)
+    if not (CONF_DIR / "model" / f"{name}.yaml").is_file():
+        raise HhiError(f"model.name={name!r} is not a file of conf/model/: jobs need a model config they can "
+                       f"select by name")
+    return name
+
+
+def train_overrides(cfg: DictConfig) -> list[str]:
+    """conf/train.yaml overrides that give a job this config's model, data, tracking, … and seed.
+
+    Sections are compared unresolved with a plain ``train`` of the same model, so a user's
+    overrides on the sweep (``model.max_epochs=50``, ``dataset.dir=…``) reach every job and
+    interpolations (``data.history_ms: ${model.history_ms}``) stay live for the values a job sets.
+    """
+    head = [f"model={model_choice(cfg)}", f"seed={override_value(cfg.seed)}"]
+    try:
+        train = compose("train", head)
+    except Exception as exc:  # Hydra's composition errors are about the user's overrides
+        raise HhiError(f"cannot compose train with {' '.join(head)}: {exc}") from None
+    diff = []
+    for section in SHARED:
+        ours = OmegaConf.to_container(cfg[section], resolve=False)
+        diff.extend(_diff(ours, OmegaConf.to_container(train[section], resolve=False), section))
+    return head + diff

@@ -106,7 +106,7 @@ def test_sweep_resumes_to_its_total_nests_runs_and_writes_the_best_experiment(la
     text = path.read_text()
     assert text.startswith("# @package _global_\n") and f"trial {best.number}," in text
     assert "best_t1.yaml" in {a.path for a in client.list_artifacts(first.parent_run_id)}
-    cfg = compose("train", ["+experiment=best_t1", f"hydra.searchpath=[file://{tmp_path}/conf]"])
+    cfg = compose("train", ["experiment=best_t1", f"hydra.searchpath=[file://{tmp_path}/conf]"])
     values = best.user_attrs["config"]
     assert cfg.model.optimizer.lr == pytest.approx(values["model.optimizer.lr"])
     assert cfg.model.optimizer.weight_decay == pytest.approx(values["model.optimizer.weight_decay"])

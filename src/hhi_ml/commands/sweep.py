@@ -13,7 +13,7 @@ def run(cfg: DictConfig) -> SweepResult:
     counts = result.counts
     print(f"sweep {result.name}: ran {len(result.ran)} trials now; study has {counts['COMPLETE']} complete, "
           f"{counts['PRUNED']} pruned, {counts['FAIL']} failed; parent run_id={result.parent_run_id}")
-    # Only a file in conf/experiment is found by `+experiment=` (sweep.best_dir may put it elsewhere).
+    # Only a file in conf/experiment is found by `experiment=` (sweep.best_dir may put it elsewhere).
     if result.best_path is not None and result.best_path.parent.resolve() == (CONF_DIR / "experiment").resolve():
-        print(f"train the best: hhi-ml train +experiment={result.best_path.stem}")
+        print(f"train the best: hhi-ml train experiment={result.best_path.stem}")
     return result

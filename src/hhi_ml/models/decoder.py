@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -134,10 +135,25 @@ class Decoder:
         x = self.input_scaler.transform(inputs)
         if self.kind == "neural":
             with torch.inference_mode():
-                y = self.estimator.net(torch.from_numpy(x)).numpy()
+                y = self._network(x)(torch.from_numpy(x)).numpy()
         else:
             y = self.estimator.predict(x.astype(np.float64))
         return self.output_scaler.inverse(y)
+
+    def _network(self, example: np.ndarray):
+        """The network for inference: traced and frozen by TorchScript on first use (a third of
+        the eager per-call overhead at batch 1), the eager module if it cannot be traced."""
+        if getattr(self, "_frozen_for", None) is not self.estimator:
+            net = self.estimator.net.eval()
+            try:
+                with torch.inference_mode(False), torch.no_grad(), warnings.catch_warnings():
+                    # the GRU's batch-size check is traced as a constant; its output is unaffected (tested)
+                    warnings.simplefilter("ignore", torch.jit.TracerWarning)
+                    self._frozen = torch.jit.freeze(torch.jit.trace(net, torch.from_numpy(example[:1]).clone()))
+            except Exception:  # an architecture TorchScript cannot trace still predicts, more slowly
+                self._frozen = net
+            self._frozen_for = self.estimator
+        return self._frozen
 
     def predict_frame(self, frame: pd.DataFrame, *, learning_window: bool = False) -> pd.DataFrame:
         """Predictions aligned to the frame's rows (NaN where no full window exists yet)."""

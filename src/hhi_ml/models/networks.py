@@ -70,17 +70,23 @@ class TCN(nn.Module):
 
 
 class GRU(nn.Module):
-    """Gated recurrent net over the window; the last hidden state predicts the twist."""
+    """Gated recurrent net over the window; the last hidden state predicts the twist.
+
+    ``stride`` > 1 reads every stride-th sample, ending at the newest: the same span of history
+    in fewer recurrent steps, which is what bounds single-sample latency (each step is sequential).
+    """
 
     def __init__(self, n_inputs: int, history: int, n_outputs: int, hidden: int = 64, layers: int = 1,
-                 dropout: float = 0.0):
+                 dropout: float = 0.0, stride: int = 1):
         super().__init__()
+        self.stride = int(stride)
+        self.start = (history - 1) % self.stride  # so that the newest sample is always read
         self.gru = nn.GRU(n_inputs, hidden, num_layers=layers, batch_first=True,
                           dropout=dropout if layers > 1 else 0.0)
         self.head = nn.Linear(hidden, n_outputs)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out, _ = self.gru(x)
+        out, _ = self.gru(x[:, self.start::self.stride])
         return self.head(out[:, -1])
 
 

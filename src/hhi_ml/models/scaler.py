@@ -24,8 +24,13 @@ class ZScore:
         # A constant channel (a dead sensor axis) would divide by zero; leave it unscaled.
         return cls(flat.mean(axis=0), np.where(std > 1e-12, std, 1.0))
 
+    def __post_init__(self):
+        # float32 copies: decoders run on float32, and a single-sample call must not pay casts
+        self._mean32 = np.asarray(self.mean, dtype=np.float32)
+        self._std32 = np.asarray(self.std, dtype=np.float32)
+
     def transform(self, values: np.ndarray) -> np.ndarray:
-        return ((values - self.mean) / self.std).astype(np.float32)
+        return (np.asarray(values, dtype=np.float32) - self._mean32) / self._std32
 
     def inverse(self, values: np.ndarray) -> np.ndarray:
         return np.asarray(values, dtype=np.float64) * self.std + self.mean

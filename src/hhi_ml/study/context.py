@@ -10,31 +10,9 @@ from typing import Any
 import pandas as pd
 from omegaconf import DictConfig
 
-from hhi_ml.config import to_primitive
+from hhi_ml.config import train_overrides
 from hhi_ml.dataset.io import DatasetManifest, dataset_hash, read_manifest, read_participant, resolve_participants
 from hhi_ml.study.runner import Job, Study
-
-
-def overrides_from(prefix: str, value: Any) -> list[str]:
-    """Hydra overrides that reproduce a (nested) config value exactly: ``model.net.hidden=[128,128]``."""
-    if isinstance(value, dict):
-        out = []
-        for key, item in value.items():
-            out += overrides_from(f"{prefix}.{key}", item)
-        return out
-    return [f"{prefix}={_literal(value)}"]
-
-
-def _literal(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_literal(v) for v in value) + "]"
-    if isinstance(value, str):
-        return value if value.replace("_", "").replace("-", "").replace(".", "").isalnum() else f"'{value}'"
-    return repr(value)
 
 
 @dataclass
@@ -58,18 +36,11 @@ class StudyContext:
         self.figures = self.out / "figures"
         self.figures.mkdir(parents=True, exist_ok=True)
         self.data_hash = dataset_hash(self.dataset_dir)
-        model = to_primitive(cfg.model)
-        data = to_primitive(cfg.data)
-        # Everything that defines a decoder, passed to every job so each composes the study's
-        # own model and data settings (including the user's overrides) on top of conf/train.yaml.
-        self.common = [
-            f"dataset.dir={self.dataset_dir}", f"model={model['name']}", *overrides_from("model", model),
-            f"data.window={_literal(data['window'])}", f"data.outputs={_literal(data['outputs'])}",
-            f"data.scale_inputs={_literal(data['scale_inputs'])}", f"data.split.kind={data['split']['kind']}",
-            f"data.split.test={data['split']['test']}", f"data.split.val={data['split']['val']}",
-            f"tracking.uri={cfg.tracking.uri}", f"tracking.artifacts={cfg.tracking.artifacts}",
-            f"tracking.experiment={cfg.tracking.experiment}", "trainer.threads=1",
-        ]
+        # The study's own model, data, … settings (with every override the user gave them), so
+        # each job composes conf/train.yaml into the decoder this study is about.
+        self.common = [*train_overrides(cfg), f"tracking.uri={cfg.tracking.uri}",
+                       f"tracking.artifacts={cfg.tracking.artifacts}", f"tracking.experiment={cfg.tracking.experiment}",
+                       "trainer.threads=1"]
         self.study = Study(str(cfg.study.name), cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment,
                            self.common, self.data_hash, cfg.study.n_jobs, log=log)
         self.started = time.perf_counter()

@@ -26,11 +26,9 @@ import optuna
 from lightning.pytorch.callbacks import Callback
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
-from hhi_ml.config import CONF_DIR, compose
+from hhi_ml.config import CONF_DIR, compose, model_choice, override_value as hydra_value, train_overrides
 from hhi_ml.errors import HhiError
 
-# Trials inherit these sections of the sweep config (with every override the user gave them).
-SHARED = ("paths", "dataset", "data", "model", "trainer", "tracking")
 # Failed trials do not count towards the total: a resumed sweep runs them again.
 COUNTED = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
 TYPES = ("float", "int", "categorical")
@@ -129,63 +127,7 @@ def parse_space(params: Mapping[str, Any]) -> list[Param]:
     return space
 
 
-# -- Hydra overrides ------------------------------------------------------------------------
-def hydra_value(value: Any) -> str:
-    """A value as Hydra's override grammar reads it back (strings quoted: paths, URLs, ``${…}``)."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return repr(value)
-    if isinstance(value, (list, tuple, ListConfig)):
-        return "[" + ",".join(hydra_value(v) for v in value) + "]"
-    if isinstance(value, (dict, DictConfig)):
-        return "{" + ",".join(f"{k}:{hydra_value(v)}" for k, v in value.items()) + "}"
-    return "'" + str(value).replace("\\", "\\\\").replace("'", "\\'") + "'"
-
-
-def _diff(ours: Any, theirs: Any, prefix: str) -> list[str]:
-    if isinstance(ours, dict) and isinstance(theirs, dict):
-        out = []
-        for key, value in ours.items():
-            name = f"{prefix}.{key}"
-            if key not in theirs:
-                out.append(f"+{name}={hydra_value(value)}")
-            else:
-                out.extend(_diff(value, theirs[key], name))
-        return out
-    return [] if ours == theirs and type(ours) is type(theirs) else [f"{prefix}={hydra_value(ours)}"]
-
-
-def model_choice(cfg: DictConfig) -> str:
-    name = str(cfg.model.name)
-    if not (CONF_DIR / "model" / f"{name}.yaml").is_file():
-        raise HhiError(f"model.name={name!r} is not a file of conf/model/: a sweep needs a model config it can "
-                       f"select by name")
-    return name
-
-
-def base_overrides(cfg: DictConfig) -> list[str]:
-    """conf/train.yaml overrides that give a trial the sweep's model, data, tracking, … and seed.
-
-    Sections are compared unresolved with a plain ``train`` of the same model, so a user's
-    overrides on the sweep (``model.max_epochs=50``, ``dataset.dir=…``) reach every trial and
-    interpolations (``data.history_ms: ${model.history_ms}``) stay live for the sampled values.
-    """
-    head = [f"model={model_choice(cfg)}", f"seed={hydra_value(cfg.seed)}"]
-    extra = [str(o) for o in cfg.sweep.get("base_overrides") or []]
-    try:
-        train = compose("train", head)
-    except Exception as exc:  # Hydra's composition errors are about the user's overrides
-        raise HhiError(f"sweep: cannot compose train with {' '.join(head)}: {exc}") from None
-    diff = []
-    for section in SHARED:
-        ours = OmegaConf.to_container(cfg[section], resolve=False)
-        diff.extend(_diff(ours, OmegaConf.to_container(train[section], resolve=False), section))
-    return head + diff + extra
-
-
+# -- Hydra overrides: hhi_ml.config.override_value / train_overrides ----------------------
 def compose_trial(base: Sequence[str], values: Mapping[str, Any], extra: Sequence[str] = ()) -> DictConfig:
     overrides = [*base, *(f"{k}={hydra_value(v)}" for k, v in values.items()), *extra]
     try:
@@ -294,7 +236,7 @@ def write_best(path: Path, *, trial: optuna.trial.FrozenTrial, study_name: str, 
         f"best validation loss {trial.value:.6g} ({direction})",
         f"# written {datetime.now(timezone.utc).isoformat(timespec='seconds')} by hhi-ml sweep, on top of: "
         + " ".join(o for o in base if not o.startswith(("tracking.", "paths.", "dataset."))),
-        f"# train it: hhi-ml train +experiment={path.stem}",
+        f"# train it: hhi-ml train experiment={path.stem}",
     ]
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -341,7 +283,7 @@ def run_sweep(cfg: DictConfig, *, pruner: optuna.pruners.BasePruner | None = Non
     if direction != "minimize":
         raise HhiError(f"hparams_search.direction={direction!r}: the objective is a validation loss, so minimize")
     space = parse_space(OmegaConf.to_container(hs.params, resolve=True))
-    base = base_overrides(cfg)
+    base = train_overrides(cfg) + [str(o) for o in cfg.sweep.get("base_overrides") or []]
     check_keys(compose_trial(base, {}), space)
     model = model_choice(cfg)
 

@@ -30,22 +30,40 @@ def configure(uri: str, artifacts: str, experiment: str) -> str:
     """Point MLflow at ``uri``; create ``experiment`` with its artefacts under ``artifacts``. Returns its id."""
     import mlflow
 
-    if uri.startswith("sqlite:///"):
-        Path(uri.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
     mlflow.set_tracking_uri(uri)
-    client = mlflow.MlflowClient(uri)
-    found = client.get_experiment_by_name(experiment)
-    if found is not None:
-        return found.experiment_id
-    location = Path(artifacts).resolve() / experiment
-    location.mkdir(parents=True, exist_ok=True)
-    try:
-        return client.create_experiment(experiment, artifact_location=location.as_uri())
-    except Exception:  # another worker created it first
-        found = client.get_experiment_by_name(experiment)
-        if found is None:
-            raise
-        return found.experiment_id
+    with _store_lock(uri):
+        client = mlflow.MlflowClient(uri)
+        found = client.get_experiment_by_name(experiment)  # first contact creates a new store's tables
+        if found is not None:
+            return found.experiment_id
+        location = Path(artifacts).resolve() / experiment
+        location.mkdir(parents=True, exist_ok=True)
+        try:
+            return client.create_experiment(experiment, artifact_location=location.as_uri())
+        except Exception:  # created meanwhile by a process on another store lock (a server URI)
+            found = client.get_experiment_by_name(experiment)
+            if found is None:
+                raise
+            return found.experiment_id
+
+
+@contextmanager
+def _store_lock(uri: str):
+    """Serialise first contact with a SQLite store: processes started together (a Hydra
+    multirun, a study's workers) would otherwise race to create its tables."""
+    if not uri.startswith("sqlite:///"):
+        yield
+        return
+    import fcntl
+
+    db = Path(uri.removeprefix("sqlite:///"))
+    db.parent.mkdir(parents=True, exist_ok=True)
+    with open(db.with_name(db.name + ".lock"), "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def git_commit() -> str:
