@@ -119,10 +119,9 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
         return TrainResult(None, metrics, decoder, dm, {"fit_seconds": time.perf_counter() - started})
 
     import mlflow
-    from lightning.pytorch.loggers import MLFlowLogger
 
     from hhi_ml.tracking.models import input_example, log_decoder
-    from hhi_ml.tracking.runs import configure, tracked_run
+    from hhi_ml.tracking.runs import configure, epoch_logger, tracked_run
 
     data_hash = dataset_hash(dm.dataset_dir)
     decoder.provenance["dataset_hash"] = data_hash
@@ -133,7 +132,7 @@ def train_decoder(cfg: DictConfig, *, parent_run_id: str | None = None, extra_ta
         run_id = run.info.run_id
         mlflow.log_dict(to_primitive(cfg), "config.json")
         mlflow.log_dict(dm.describe(), "data.json")
-        logger = MLFlowLogger(tracking_uri=cfg.tracking.uri, run_id=run_id) if decoder.kind == "neural" else None
+        logger = epoch_logger(cfg.tracking.uri, run_id) if decoder.kind == "neural" else None
         started = time.perf_counter()
         decoder.fit(dm, logger=logger, progress=bool(cfg.trainer.progress), warm_start=warm,
                     callbacks=callbacks)

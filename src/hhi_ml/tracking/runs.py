@@ -121,3 +121,42 @@ def resolve_model_uri(uri: str) -> str:
     if os.path.isdir(uri):
         return uri
     raise HhiError(f"model={uri!r}: expected a run id, runs:/<id>/decoder, models:/<name>/<version> or a directory")
+
+
+def epoch_logger(uri: str, run_id: str):
+    """Lightning's MLFlowLogger for an open run, writing per-epoch metrics in batches.
+
+    One SQLite transaction per epoch costs a quarter of a small decoder's training time; the
+    curve is buffered and written every ``flush_every`` epochs and when the fit ends.
+    """
+    import time as _time
+
+    from lightning.pytorch.loggers import MLFlowLogger
+    from mlflow.entities import Metric
+
+    class BufferedMLFlowLogger(MLFlowLogger):
+        flush_every = 50
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self._pending: list = []
+            self._epochs = 0
+
+        def log_metrics(self, metrics, step=None):
+            stamp = int(_time.time() * 1000)
+            self._pending += [Metric(key=k, value=float(v), timestamp=stamp, step=step or 0)
+                              for k, v in metrics.items() if not isinstance(v, str)]
+            self._epochs += 1
+            if self._epochs % self.flush_every == 0:
+                self.flush()
+
+        def flush(self):
+            for i in range(0, len(self._pending), 1000):  # MLflow's log_batch limit
+                self.experiment.log_batch(run_id=self.run_id, metrics=self._pending[i:i + 1000])
+            self._pending = []
+
+        def finalize(self, status: str = "success") -> None:
+            self.flush()
+            super().finalize(status)
+
+    return BufferedMLFlowLogger(tracking_uri=uri, run_id=run_id)
