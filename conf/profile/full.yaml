@@ -11,6 +11,6 @@ q1:
   adapt_seconds: [2, 5, 10, 30, 60, 120, all]
 q2:
   seeds: [0, 1, 2]
-  folds: 3
+  folds: 2                 # 3 seeds × 2 held-out-trial folds = 6 repetitions per coarse point
   fine_step_ms: 10
   fine_seeds: [0]

@@ -38,7 +38,7 @@ def run(cfg: DictConfig) -> Path:
 
     def progress(done, total, row):
         print(f"[{done}/{total}] {row['model']:<11} {row['participant']} {row['split']:<6} "
-              f"R² v {row['test_r2_v']:6.3f}  ω {row['test_r2_omega']:6.3f}  ({row['seconds']:.1f} s)", flush=True)
+              f"R² v {row['test_r2_v']:6.3f}  ω {row['test_r2_omega']:6.3f}  ({row['wall_s']:.1f} s)", flush=True)
 
     rows = run_grid(common, jobs, n_jobs=cfg.n_jobs, track=bool(cfg.track), progress=progress)
     results = pd.DataFrame(rows).drop(columns=["overrides"])

@@ -8,6 +8,7 @@ written, so a failed run leaves the previous dataset as it was.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -293,6 +294,15 @@ def update_dataset(
 
 def dataset_hash(directory: str | os.PathLike) -> str:
     """A content hash of a dataset's files (manifest and Parquet), for run provenance."""
+    directory = Path(directory).resolve()
+    files = sorted(directory.glob("*.parquet")) + [directory / MANIFEST]
+    # a grid hashes the same files for every job: reuse the hash while no file has changed
+    stamp = tuple((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in files)
+    return _hash_files(str(directory), stamp)
+
+
+@functools.lru_cache(maxsize=8)
+def _hash_files(directory: str, stamp: tuple) -> str:
     import hashlib
 
     directory = Path(directory)

@@ -29,7 +29,7 @@ def _run_job(common: Sequence[str], job: Sequence[str], track: bool, parent_run_
     result = train_decoder(cfg, parent_run_id=parent_run_id, extra_tags=extra_tags, track=track)
     row = {"overrides": list(job), "run_id": result.run_id, "participant": participant_tag(cfg.data),
            "model": str(cfg.model.name), "split": str(cfg.data.split.kind), "delay_ms": float(cfg.data.delay_ms),
-           "seed": int(cfg.seed), "seconds": time.perf_counter() - started, **result.metrics}
+           "seed": int(cfg.seed), "wall_s": time.perf_counter() - started, **result.metrics}
     row.update({k: v for k, v in result.info.items() if isinstance(v, (int, float))})
     return row
 

@@ -138,16 +138,19 @@ def run(ctx: StudyContext, q0_rows: list[dict]) -> Section:
         mean_pooled = {o: float(np.mean([lopo[p]["all"][f"test_r2_{o}"] for p in lopo])) for o, _ in OUTPUTS}
         last = curves.sort_values("seconds").groupby("participant").tail(1)
         gap = {o: float(np.mean([own[o][r["participant"]] - r[f"test_r2_{o}"] for _, r in last.iterrows()])) for o, _ in OUTPUTS}
-    answer = (f"**Answer.** {'No' if off['v'].mean() < diag['v'].mean() - 0.1 and off['omega'].mean() < diag['omega'].mean() - 0.1 else 'Partly'}: "
-              f"a participant's own decoder scores mean R² {diag['v'].mean():.2f} (v) and {diag['omega'].mean():.2f} (ω) "
-              f"on their held-out trials; on other participants the same decoders score mean "
-              f"{off['v'].mean():.2f} (v, range {off['v'].min():.2f} to {off['v'].max():.2f}) and "
-              f"{off['omega'].mean():.2f} (ω, range {off['omega'].min():.2f} to {off['omega'].max():.2f}).")
+    # medians: one badly offset pair can reach R² of −1000 and would swamp a mean
+    med = {o: (float(np.median(diag[o])), float(np.median(off[o]))) for o in diag}
+    worse = all(med[o][1] < med[o][0] - 0.1 for o in med)
+    answer = (f"**Answer.** {'No' if worse else 'Partly'}: "
+              f"a participant's own decoder scores median R² {med['v'][0]:.2f} (v) and {med['omega'][0]:.2f} (ω) "
+              f"on their held-out trials; on other participants the same decoders score median "
+              f"{med['v'][1]:.2f} (v, range {off['v'].min():.2f} to {off['v'].max():.2f}) and "
+              f"{med['omega'][1]:.2f} (ω, range {off['omega'].min():.2f} to {off['omega'].max():.2f}); "
+              f"{int((off['v'] < 0).sum())} of {off['v'].size} cross-participant pairs score below zero for v.")
     if lopo:
         answer += (f" Pooling the other participants gives mean R² {mean_pooled['v']:.2f} (v) and {mean_pooled['omega']:.2f} (ω) "
                    f"on a new one; fine-tuned on all of their training data it ends {gap['v']:+.2f} (v) and "
                    f"{gap['omega']:+.2f} (ω) below their own decoder on average (negative: above).")
     md += [answer, ""]
-    results.update({"diagonal_mean": {o: float(diag[o].mean()) for o in diag},
-                    "off_diagonal_mean": {o: float(off[o].mean()) for o in off}})
+    results.update({"diagonal_median": {o: med[o][0] for o in med}, "off_diagonal_median": {o: med[o][1] for o in med}})
     return Section("q1", results, "\n".join(md), figures)

@@ -133,9 +133,14 @@ def run(ctx: StudyContext) -> Section:
     md += [f"The study: {thesis.DELAY_FINDING}", ""]
     best_v = np.array([results[p]["by_output"]["v"]["best_delay_ms"] for p in ctx.participants])
     improved = [p for p in ctx.participants if change_tables["v"][p].get(50.0, 0) > 0 or change_tables["v"][p].get(100.0, 0) > 0]
+    best_w = np.array([results[p]["by_output"]["omega"]["best_delay_ms"] for p in ctx.participants])
+    improved_w = [p for p in ctx.participants
+                  if change_tables["omega"][p].get(50.0, 0) > 0 or change_tables["omega"][p].get(100.0, 0) > 0]
     answer = (f"**Answer.** For v the best shift lies at {best_v.min():.0f}–{best_v.max():.0f} ms "
               f"(median {np.median(best_v):.0f} ms); a 50 or 100 ms shift raises R² of v over no shift for "
-              f"{len(improved)} of {len(ctx.participants)} participants.")
+              f"{len(improved)} of {len(ctx.participants)} participants. For ω the best shift lies at "
+              f"{best_w.min():.0f}–{best_w.max():.0f} ms (median {np.median(best_w):.0f} ms), and a 50 or 100 ms "
+              f"shift helps {len(improved_w)} of {len(ctx.participants)}.")
     if has_truth:
         answer += (" Against the simulator's true neuromotor delays, the rank correlation (Spearman) is "
                    + ", ".join(f"{k.replace('_', ' ')} {'n/a' if v is None else f'{v:+.2f}'}" for k, v in ranks.items())

@@ -7,6 +7,7 @@ MLFlowLogger, would otherwise fall back to.
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import subprocess
@@ -66,7 +67,9 @@ def _store_lock(uri: str):
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+@functools.lru_cache(maxsize=1)
 def git_commit() -> str:
+    """HEAD of the checkout the package runs from (``-dirty`` with uncommitted changes); once per process."""
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=PACKAGE_ROOT, capture_output=True, text=True, timeout=5)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=PACKAGE_ROOT,
