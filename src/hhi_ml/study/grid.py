@@ -46,8 +46,15 @@ def run_grid(common: Sequence[str], jobs: Sequence[Sequence[str]], *, n_jobs: in
              for job, tags in zip(jobs, per_job))
     runner = Parallel(n_jobs=n_jobs, return_as="generator", backend="loky") if n_jobs > 1 else None
     results = runner(tasks) if runner else (fn(*a, **k) for fn, a, k in tasks)
-    for i, row in enumerate(results):
-        rows[i] = row
-        if progress:
-            progress(i + 1, len(jobs), row)
+    try:
+        for i, row in enumerate(results):
+            rows[i] = row
+            if progress:
+                progress(i + 1, len(jobs), row)
+    finally:
+        if runner:
+            # joblib keeps its worker processes for reuse; end them with the grid, so none outlives us
+            from joblib.externals.loky import get_reusable_executor
+
+            get_reusable_executor().shutdown(wait=True, kill_workers=True)
     return rows
