@@ -77,11 +77,17 @@ def fine_tune_start(cfg: DictConfig, dm: TwistDataModule) -> Decoder:
     return decoder
 
 
+def _number(value) -> int | float:
+    """50.0 → 50 (so tags read ``delay_ms=50``, as users filter for), 12.5 stays."""
+    value = float(value)
+    return int(value) if value.is_integer() else value
+
+
 def run_tags(cfg: DictConfig, data_hash: str) -> dict[str, Any]:
     return {
         "participant": participant_tag(cfg.data),
         "inputs": inputs_tag(cfg.data.inputs if isinstance(cfg.data.inputs, str) else list(cfg.data.inputs)),
-        "delay_ms": int(round(float(cfg.data.delay_ms))) if float(cfg.data.delay_ms).is_integer() else float(cfg.data.delay_ms),
+        "delay_ms": _number(cfg.data.delay_ms),
         "history_ms": cfg.data.history_ms,
         "model": cfg.model.name,
         "split": cfg.data.split.kind,
