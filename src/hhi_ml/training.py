@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hhi_ml.config import to_primitive
 from hhi_ml.dataset.io import dataset_hash
+from hhi_ml.errors import HhiError
 from hhi_ml.metrics import regression_metrics
 from hhi_ml.models.datamodule import TwistDataModule
 from hhi_ml.models.decoder import Decoder
@@ -54,12 +55,32 @@ def datamodule_from_config(data: DictConfig) -> TwistDataModule:
     )
 
 
+SUBSETS = ("auto", "test", "all")
+
+
+def score(decoder, dataset_dir: str, participant: str, subset: str = "auto") -> tuple[dict, int, str]:
+    """(metrics, samples scored, subset used) of a decoder on one participant's labelled data."""
+    if subset not in SUBSETS:
+        raise HhiError(f"subset={subset!r}: expected one of {', '.join(SUBSETS)}")
+    own = decoder.provenance.get("participant") == participant
+    used = ("test" if own else "all") if subset == "auto" else subset
+    split = decoder.provenance.get("split") if used == "test" else None
+    dm = TwistDataModule(dataset_dir, participant, list(decoder.inputs), list(decoder.outputs), decoder.delay_ms,
+                         decoder.history_ms, window=bool(decoder.provenance.get("window", True)),
+                         split=split or {"kind": "trial"}, scale_inputs=decoder.scale_inputs)
+    dm.setup()
+    if abs(dm.sample_rate_hz - decoder.sample_rate_hz) > 1e-9:
+        raise HhiError(f"{dataset_dir}: sample rate {dm.sample_rate_hz:g} Hz, but the decoder was trained at "
+                       f"{decoder.sample_rate_hz:g} Hz (its delay and history are in samples of that rate)")
+    part = dm.test if used == "test" else dm.all
+    return regression_metrics(part.targets, decoder.predict(part.inputs), decoder.outputs), len(part), used
+
+
 SCHEDULE = ("optimizer", "batch_size", "max_epochs", "patience", "min_delta")
 
 
 def fine_tune_start(cfg: DictConfig, dm: TwistDataModule) -> Decoder:
     """The stored decoder ``cfg.init_from``, set to continue training on ``dm`` with ``cfg.model``'s schedule."""
-    from hhi_ml.errors import HhiError
     from hhi_ml.tracking.models import load_decoder
     from hhi_ml.tracking.runs import configure, resolve_model_uri
 

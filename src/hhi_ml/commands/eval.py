@@ -1,4 +1,4 @@
-"""``hhi-ml eval model=<uri> data.participant=P…``: score a stored decoder on a participant's data.
+"""``hhi-ml eval model=<uri> data.participant=P…``: score a stored decoder (``training.score``) and log it.
 
 On the decoder's own participant (``subset=auto``) it is scored on the held-out test trials of
 its own split, rebuilt from its provenance; on anyone else's data, on all their trials.
@@ -13,32 +13,9 @@ from omegaconf import DictConfig
 
 from hhi_ml.config import to_primitive
 from hhi_ml.dataset.io import dataset_hash, read_manifest, resolve_participants
-from hhi_ml.errors import HhiError
-from hhi_ml.metrics import regression_metrics
-from hhi_ml.models.datamodule import TwistDataModule
 from hhi_ml.tracking.models import load_decoder
 from hhi_ml.tracking.runs import configure, resolve_model_uri, tracked_run
-
-SUBSETS = ("auto", "test", "all")
-
-
-def score(decoder, dataset_dir: str, participant: str, subset: str = "auto") -> tuple[dict, int, str]:
-    """(metrics, samples scored, subset used) of a decoder on one participant's labelled data."""
-    if subset not in SUBSETS:
-        raise HhiError(f"subset={subset!r}: expected one of {', '.join(SUBSETS)}")
-    own = decoder.provenance.get("participant") == participant
-    used = ("test" if own else "all") if subset == "auto" else subset
-    split = decoder.provenance.get("split") if used == "test" else None
-    dm = TwistDataModule(dataset_dir, participant, list(decoder.inputs), list(decoder.outputs), decoder.delay_ms,
-                         decoder.history_ms, window=bool(decoder.provenance.get("window", True)),
-                         split=split or {"kind": "trial"}, scale_inputs=decoder.scale_inputs)
-    dm.setup()
-    if abs(dm.sample_rate_hz - decoder.sample_rate_hz) > 1e-9:
-        raise HhiError(f"{dataset_dir}: sample rate {dm.sample_rate_hz:g} Hz, but the decoder was trained at "
-                       f"{decoder.sample_rate_hz:g} Hz (its delay and history are in samples of that rate)")
-    part = dm.test if used == "test" else dm.all
-    return regression_metrics(part.targets, decoder.predict(part.inputs), decoder.outputs), len(part), used
-
+from hhi_ml.training import score
 
 def run(cfg: DictConfig) -> str:
     uri = resolve_model_uri(cfg.model_uri)

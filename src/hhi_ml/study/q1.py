@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from hhi_ml.commands.eval import score
 from hhi_ml.study import thesis
 from hhi_ml.study.context import Section, StudyContext
 from hhi_ml.study.runner import Job
 from hhi_ml.tables import to_markdown
 from hhi_ml.tracking.models import load_decoder
+from hhi_ml.training import score
 
 OUTPUTS = (("v", "v"), ("omega", "ω"))
 
@@ -65,8 +65,7 @@ def run(ctx: StudyContext, q0_rows: list[dict]) -> Section:
     cells = {}
     for i in people:
         for j in people:
-            metrics, n, _ = score(decoders[i], str(ctx.dataset_dir), j, "auto")
-            cells[(i, j)] = metrics
+            cells[(i, j)] = score(decoders[i], str(ctx.dataset_dir), j, "auto")[0]
     matrices = {f"{m}_{o}": pd.DataFrame({j: {i: cells[(i, j)][f"test_{m}_{o}"] for i in people} for j in people})
                 for m in ("r2", "mse") for o, _ in OUTPUTS}
     figures = []
