@@ -285,20 +285,24 @@ def plot_choice(tracking: DictConfig) -> tuple[str, ...]:
 
 
 def plot_figures(decoder: Decoder, dm: TwistDataModule, prediction, tags, chosen=PLOTS) -> dict[str, Any]:
-    """``{filename: figure}``: predicted vs actual, residuals over one held-out trial, loss curves (of ``chosen``)."""
+    """``{filename: figure}``: predicted vs actual, residuals over one held-out trial, loss curves (of ``chosen``).
+
+    Predicted vs actual and the loss curves are this thread's kept figures, drawn again for every
+    run (:mod:`hhi_ml.plots`): save them before the next call."""
     from hhi_ml import plots
 
     title = f"{tags['model']} · {tags['participant']} · {tags['inputs']} · delay {tags['delay_ms']} ms · {tags['split']} split"
     figures = {}
     if "predicted_vs_actual" in chosen:
-        figures["predicted_vs_actual.png"] = plots.predicted_vs_actual(dm.test.targets, prediction, dm.outputs, title)
+        figures["predicted_vs_actual.png"] = plots.predicted_vs_actual(dm.test.targets, prediction, dm.outputs, title,
+                                                                      reuse=True)
     if "residuals_heldout_trial" in chosen:
         first = dm.test.trial == dm.test.trial[0]
         figures["residuals_heldout_trial.png"] = plots.residuals_over_time(
             dm.test.time[first], dm.test.targets[first], prediction[first], dm.outputs, f"held-out trial · {title}")
     if "loss_curves" in chosen and decoder.curves is not None:
         figures["loss_curves.png"] = plots.loss_curves(decoder.curves.train, decoder.curves.val,
-                                                       decoder.curves.best_epoch, title)
+                                                       decoder.curves.best_epoch, title, reuse=True)
     return figures
 
 

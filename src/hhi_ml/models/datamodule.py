@@ -1,20 +1,36 @@
-"""The Lightning DataModule: one participant's (or a pool's) decoder windows, split."""
+"""The decoders' DataModule: one participant's (or a pool's) decoder windows, split.
+
+It has LightningDataModule's interface (``setup``, ``*_dataloader``) but is a plain class: the
+Lightning fit is handed its dataloaders, and a process that never trains through Lightning (a
+batched study worker, ``predict``, ``serve``) need not import Lightning (about 5 s).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import lightning as L
 import numpy as np
 import torch
 
 from hhi_ml.dataset.io import read_manifest, read_participant
-from hhi_ml.models.lightning import OneBatch
 from hhi_ml.models.splits import Split, split_indices
 from hhi_ml.models.windows import Windows, make_windows, ms_to_samples, realised_ms, resolve_inputs
 
 
-class TwistDataModule(L.LightningDataModule):
+class OneBatch:
+    """An iterable yielding the whole (inputs, targets) tensor pair once per epoch."""
+
+    def __init__(self, tensors: tuple[torch.Tensor, torch.Tensor]):
+        self.tensors = tensors
+
+    def __iter__(self):
+        yield self.tensors
+
+    def __len__(self) -> int:
+        return 1
+
+
+class TwistDataModule:
     """Serves (wrench window → twist) samples of one participant as in-memory windows.
 
     ``delay_ms`` takes the wrench from that much earlier than the twist it predicts;
@@ -30,7 +46,6 @@ class TwistDataModule(L.LightningDataModule):
     def __init__(self, dataset_dir: str, participant, inputs="all", outputs=("v", "omega"),
                  delay_ms: float = 0.0, history_ms: float = 0.0, window: bool = True,
                  split: dict | None = None, scale_inputs: bool = True, limit_s: float | None = None):
-        super().__init__()
         self.dataset_dir = Path(dataset_dir)
         # one participant, or several pooled (their trials and blocks stay distinct for the split)
         self.participants = [str(p) for p in participant] if isinstance(participant, (list, tuple)) else [str(participant)]

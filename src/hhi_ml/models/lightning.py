@@ -24,22 +24,10 @@ from torch import nn
 from torch.nn import functional as F
 
 from hhi_ml.errors import HhiError
+from hhi_ml.models.datamodule import OneBatch
 from hhi_ml.models.trainer_options import trainer_options
 
 OPTIMIZERS = {"rmsprop": torch.optim.RMSprop, "adam": torch.optim.Adam, "adamw": torch.optim.AdamW}
-
-class OneBatch:
-    """An iterable yielding the whole (inputs, targets) tensor pair once per epoch."""
-
-    def __init__(self, tensors: tuple[torch.Tensor, torch.Tensor]):
-        self.tensors = tensors
-
-    def __iter__(self):
-        yield self.tensors
-
-    def __len__(self) -> int:
-        return 1
-
 
 class DecoderModule(L.LightningModule):
     """Trains ``net`` (a plain ``nn.Module``, owned by the decoder) with MSE in shuffled minibatches."""

@@ -101,12 +101,52 @@ class StudyContext:
         return [f"tracking.log_model={str(self.log_models == 'all').lower()}", "tracking.log_plots=true",
                 f"tracking.plots={GRID_PLOTS}"]
 
+    def map(self, fn, items: Sequence) -> list:
+        """``[fn(item) for item in items]`` on the study's worker processes, in order.
+
+        The analyses between grids (Q2's dead time, Q3's playback) are per participant and
+        independent; here they used one core while the workers that train sat idle. ``fn`` must be
+        a module-level function of picklable arguments. The pool is the grid's (same size, so
+        joblib reuses its processes rather than starting others); one item, or one worker, runs here.
+        """
+        items = list(items)
+        workers = int(self.study.n_jobs)
+        if workers <= 1 or len(items) <= 1:
+            return [fn(item) for item in items]
+        from joblib import Parallel, delayed
+
+        return list(Parallel(n_jobs=workers, backend="loky")(delayed(fn)(item) for item in items))
+
+    def figure_png(self, png: bytes, name: str) -> Path:
+        """A figure a worker rendered (:func:`png_bytes`), written as :meth:`figure` writes one."""
+        from hhi_ml.io_utils import atomic_path
+
+        path = self.figures / name
+        with atomic_path(path) as tmp:
+            Path(tmp).write_bytes(png)
+        return path
+
     def figure(self, fig, name: str) -> Path:
         from hhi_ml import plots
         from hhi_ml.io_utils import atomic_path
 
         path = self.figures / name
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+            fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
         plots.plt.close(fig)
         return path
+
+
+FIGURE_DPI = 110  # the report's figures
+
+
+def png_bytes(fig) -> bytes:
+    """A report figure as PNG bytes (closed): what a worker sends back for :meth:`StudyContext.figure_png`."""
+    import io
+
+    from hhi_ml import plots
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=FIGURE_DPI, format="png")
+    plots.plt.close(fig)
+    return buffer.getvalue()

@@ -29,6 +29,13 @@ def pair_plot(frame: pd.DataFrame, participant: str, outputs, points: int, seed:
     return grid.figure
 
 
+def pair_png(task: tuple) -> bytes:
+    """:func:`pair_plot` of ``task`` = (frame, participant, outputs, points) as PNG bytes (on a worker)."""
+    from hhi_ml.study.context import png_bytes
+
+    return png_bytes(pair_plot(*task))
+
+
 def _verdict(medians: dict[str, float]) -> str:
     good = [output_label(o) for o, m in medians.items() if m >= 0.3]
     if len(good) == len(medians):
@@ -74,7 +81,7 @@ def run(ctx: StudyContext, rows: list[dict]) -> Section:
     by_kind, notes = train_splits(ctx, rows)
     kinds = list(by_kind)
     scored = {kind: {r["participant"]: r for r in rows} for kind, rows in by_kind.items()}
-    figures, results, pearson_rows = [], {}, []
+    figures, results, pearson_rows, pairs = [], {}, [], []
     for row in by_kind[kinds[0]]:
         p = row["participant"]
         frame = ctx.frame(p)
@@ -83,7 +90,7 @@ def run(ctx: StudyContext, rows: list[dict]) -> Section:
         table, corr = describe_table(window, columns), pearson_matrix(window, columns)
         write_csv_atomic(table, out / f"{p}_describe.csv")
         write_csv_atomic(corr, out / f"{p}_pearson.csv")
-        figures.append(ctx.figure(pair_plot(window, p, outputs, int(ctx.cfg.study.pairplot_points)), f"q0_pairs_{p}.png"))
+        pairs.append((window, p, list(outputs), int(ctx.cfg.study.pairplot_points)))
         metrics = {f"{m}_{o}": row[f"test_{m}_{o}"] for m in ("r2", "mse") for o in outputs}
         results[p] = {
             "samples": int(len(window)), "run_id": row["run_id"], **metrics,
@@ -93,6 +100,8 @@ def run(ctx: StudyContext, rows: list[dict]) -> Section:
             **{f"pearson_{o}": {f: float(corr.loc[o, f]) for f in WRENCH} for o in outputs},
         }
         pearson_rows.append({"participant": p, **{f"r({labels[o]},{f})": corr.loc[o, f] for o in outputs for f in WRENCH}})
+    # the pair plots (≈ 1 s each) on the workers, which wait between grids
+    figures += [ctx.figure_png(png, f"q0_pairs_{task[1]}.png") for task, png in zip(pairs, ctx.map(pair_png, pairs))]
     scores = pd.DataFrame({p: {
         **{f"{m} {labels[o]} ({kind})": r["by_split"].get(kind, {}).get(f"{key}_{o}", np.nan)
            for m, key in (("R²", "r2"), ("MSE", "mse")) for o in outputs for kind in kinds},

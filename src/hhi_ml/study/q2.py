@@ -99,6 +99,15 @@ def participant_dead_time(frame: pd.DataFrame, rate_hz: float, max_lag_ms: float
     return dead_time(np.concatenate(forces), np.concatenate(motion), np.concatenate(trial), rate_hz, max_lag_ms)
 
 
+def participant_delays(task: tuple) -> tuple[dict, dict]:
+    """(FIR onset, dead time and shift lags) of one participant: ``task`` = (frame, truth, options)."""
+    frame, truth, o = task
+    fir = participant_dead_time(frame, o["rate_hz"], o["max_lag_ms"])
+    dt = q2_dead_time.participant(frame, o["rate_hz"], truth, o["labeller"], source=o["source"],
+                                  max_delay_ms=o["max_delay_ms"], n_boot=o["n_boot"], outputs=o["outputs"])
+    return fir, dt
+
+
 def curves_plot(curves: dict, truth: dict, label: str):
     from hhi_ml import plots
 
@@ -141,6 +150,12 @@ def run(ctx: StudyContext) -> Section:
     headline = headline_grid(len(coarse_seeds) * folds, len(fine_seeds) * folds if fine else 0)
     labeller = q2_dead_time.labeller_options(ctx.manifest.labelling)
     controller = q2_dead_time.controller_lag_ms(labeller, ctx.rate_hz)
+    # each participant's dead time and FIR onset: data only, so on the workers, one participant each
+    options = {"rate_hz": ctx.rate_hz, "labeller": labeller, "source": dt_source, "outputs": list(ctx.outputs),
+               "max_lag_ms": float(cfg.deadtime_max_lag_ms), "max_delay_ms": float(dt_cfg.get("max_delay_ms", 300.0)),
+               "n_boot": int(dt_cfg.get("n_boot", 200))}
+    delays = dict(zip(ctx.participants, ctx.map(participant_delays, [
+        (ctx.frame(p), ctx.truth(p), options) for p in ctx.participants])))
     results, estimates, curves = {}, [], {o: {} for o in ctx.outputs}
     change_tables = {o: {} for o in ctx.outputs}
     for p in ctx.participants:
@@ -164,10 +179,7 @@ def run(ctx: StudyContext) -> Section:
             line[f"best shift {output_label(o)} [ms]"] = cell(est)
             for name in (g for g in grid if g != headline):
                 line[f"{output_label(o)}, {name} grid"] = cell(grid[name])
-        fir = participant_dead_time(ctx.frame(p), ctx.rate_hz, float(cfg.deadtime_max_lag_ms))
-        dt = q2_dead_time.participant(ctx.frame(p), ctx.rate_hz, ctx.truth(p), labeller, source=dt_source,
-                                      max_delay_ms=float(dt_cfg.get("max_delay_ms", 300.0)),
-                                      n_boot=int(dt_cfg.get("n_boot", 200)), outputs=ctx.outputs)
+        fir, dt = delays[p]
         lo, hi = dt["dead_time_interval"] or (None, None)
         line["dead time [ms] (95 %)"] = f"{dt['dead_time_ms']:.0f}" + ("" if lo is None else f" [{lo:.0f}, {hi:.0f}]")
         first = entry[ctx.outputs[0]]

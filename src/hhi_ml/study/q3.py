@@ -102,6 +102,7 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                                                             f"seed={int(ctx.cfg.seed)}", *opts["playback"]])),
                           ctx.rate_hz, ctx.manifest.provenance)
         prepared = dict(zip(people, session.prepare(worlds, base)))
+    tasks = []
     for variant, by_person in decoders.items():
         for backend in opts["backends"]:
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
@@ -112,20 +113,18 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                             if people[(i + j) % len(people)] != p]
                 common = dict(dataset_dir=ctx.dataset_dir, manifest=ctx.manifest, frame=ctx.frame(p), participant=p,
                               trials=opts["trials"], setup=setup, n_figures=int(opts["figures"]), summary_figure=False)
-                opened, figs = play_participant(by_person[p], mode="open_loop", **common)
-                entry = {"open_loop": opened["summary"], "open_loop_trials": opened["trials"]}
-                figures += [ctx.figure(f, f"q3_{variant}_{backend}_{name}") for name, f in figs.items()]
+                closed = None
                 if opts["closed_loop"]:
-                    same = chosen_trials(by_person[p], ctx.dataset_dir, ctx.frame(p), p, opts["trials"]) == chosen[p]
-                    closed, figs = play_participant(
-                        by_person[p], mode="closed_loop", others={q: by_person[q] for q in partners},
-                        new_leaders=partners, admittance=cfg["admittance"], prepared=prepared[p] if same else None,
-                        **common)
-                    entry.update(closed_loop=closed["summary"], closed_loop_trials=closed["trials"],
-                                 admittance=closed["admittance"],
-                                 cross={q: c["summary"] for q, c in closed["cases"]["decoders"].items()},
-                                 new_leader={q: c["summary"] for q, c in closed["cases"]["new_leader"].items()})
-                    figures += [ctx.figure(f, f"q3_{variant}_{backend}_{name}") for name, f in figs.items()]
+                    closed = dict(others={q: by_person[q] for q in partners}, new_leaders=partners,
+                                  admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p])
+                tasks.append((f"q3_{variant}_{backend}_", by_person[p], common, closed))
+    # each (variant, backend, participant) on a worker: the playbacks are independent
+    played = iter(ctx.map(play, tasks))
+    for variant, by_person in decoders.items():
+        for backend in opts["backends"]:
+            for p in people:
+                entry, pngs = next(played)
+                figures += [ctx.figure_png(png, name) for name, png in pngs.items()]
                 results["participants"].setdefault(p, {}).setdefault(variant, {})[backend] = entry
                 collected.setdefault((variant, backend), []).append(entry)
                 ctx.log(f"[q3] {variant} decoder of {p} on {backend}: open loop"
@@ -148,6 +147,34 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                 tuple(k for k, _ in CLOSED)), f"q3_{variant}_{backend}_closed_loop_summary.png"))
     results["overall"] = overall
     return Section("q3", results, _markdown(ctx, opts, overall, collected), figures)
+
+
+def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
+    """One participant's decoder on one backend, open loop and (``closed``) closed loop: (its
+    results entry, {figure name: PNG}). ``task`` = (figure prefix, decoder, play_participant's
+    common arguments, closed-loop arguments or None)."""
+    import torch
+
+    from hhi_ml.study.context import png_bytes
+
+    torch.set_num_threads(1)
+    prefix, decoder, common, closed = task
+    opened, figs = play_participant(decoder, mode="open_loop", **common)
+    entry = {"open_loop": opened["summary"], "open_loop_trials": opened["trials"]}
+    pngs = {f"{prefix}{name}": png_bytes(f) for name, f in figs.items()}
+    if closed is not None:
+        # the prepared leaders and humans are of the window decoder's chosen trials: another
+        # decoder (whole trials) may choose others, and then integrates its own
+        same = chosen_trials(decoder, common["dataset_dir"], common["frame"], common["participant"],
+                             common["trials"]) == closed["chosen"]
+        out, figs = play_participant(decoder, mode="closed_loop", others=closed["others"],
+                                     new_leaders=closed["new_leaders"], admittance=closed["admittance"],
+                                     prepared=closed["prepared"] if same else None, **common)
+        entry.update(closed_loop=out["summary"], closed_loop_trials=out["trials"], admittance=out["admittance"],
+                     cross={q: c["summary"] for q, c in out["cases"]["decoders"].items()},
+                     new_leader={q: c["summary"] for q, c in out["cases"]["new_leader"].items()})
+        pngs.update({f"{prefix}{name}": png_bytes(f) for name, f in figs.items()})
+    return entry, pngs
 
 
 def _verdict_open(o: dict) -> str:

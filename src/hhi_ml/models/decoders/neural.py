@@ -30,6 +30,12 @@ class NeuralDecoder(Decoder):
         self.net: torch.nn.Module | None = None
         self._frozen, self._frozen_for = None, None
 
+    def __getstate__(self) -> dict:
+        # the frozen inference network (TorchScript) does not pickle; a copy freezes its own
+        state = dict(self.__dict__)
+        state["_frozen"], state["_frozen_for"] = None, None
+        return state
+
     @property
     def fitted(self) -> bool:
         return self.net is not None
