@@ -157,3 +157,17 @@ def test_the_frozen_inference_network_computes_what_the_network_does(fitted, nam
         eager = copy.deepcopy(decoder.net).double()(torch.from_numpy(x)).numpy()
     assert isinstance(decoder.inference_network(), torch.jit.ScriptModule)  # traced, not the eager fallback
     np.testing.assert_allclose(decoder._predict(x), eager, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["mlp", "tcn"])
+def test_a_decoder_that_has_predicted_pickles_to_a_worker_and_predicts_the_same(fitted, name):
+    """The study sends decoders to its workers (Q3's playback): the frozen TorchScript network
+    cannot be pickled, so it is left behind and the copy freezes its own."""
+    import pickle
+
+    decoder, dm = fitted[name]
+    expected = decoder.predict(dm.test)  # freezes the inference network
+    assert decoder._frozen is not None
+    copy_ = pickle.loads(pickle.dumps(decoder))
+    assert copy_._frozen is None and decoder._frozen is not None  # the original keeps its own
+    np.testing.assert_allclose(copy_.predict(dm.test), expected, rtol=1e-12, atol=1e-12)

@@ -241,3 +241,25 @@ def test_a_study_of_other_outputs_answers_for_those(labelled_dataset, tmp_path):
     assert "Adaptation: not run (`mean`" in report
     assert sorted(p.name for p in (path.parent / "figures").glob("q2_*")) == ["q2_dead_time.png", "q2_r2_vs_shift_v.png"]
     assert path.parent.name == "quick-mean-trial"
+
+
+def _whose(item: int) -> tuple[int, int]:
+    import os
+
+    return item * item, os.getpid()
+
+
+def test_the_analyses_between_grids_run_on_the_workers_in_order():
+    """``StudyContext.map``: results in the items' order, computed in the worker processes when the
+    study has more than one (one worker: here, in this process)."""
+    import os
+    from types import SimpleNamespace
+
+    from hhi_ml.study.context import StudyContext
+
+    items = list(range(8))
+    two = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=2)), _whose, items)
+    assert [r for r, _ in two] == [i * i for i in items]
+    assert os.getpid() not in {pid for _, pid in two}
+    one = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=1)), _whose, items)
+    assert [r for r, _ in one] == [i * i for i in items] and {pid for _, pid in one} == {os.getpid()}
