@@ -15,6 +15,7 @@ recompute the pooled test R² for any resample of the held-out trials (Q2's boot
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import time
 from typing import Any, Callable, Sequence
@@ -177,6 +178,12 @@ def run_grid(common: Sequence[str], jobs: Sequence[Sequence[str]], *, n_jobs: in
 
 def _tagged(index: list[int], task) -> tuple[list[int], list[dict[str, Any]]]:
     fn, args, kwargs = task
+    if multiprocessing.parent_process() is not None:  # a worker: as quiet as the command that started it
+        from hhi_ml.models.quiet import quiet_lightning
+        from hhi_ml.tracking.runs import quiet_mlflow
+
+        quiet_lightning()
+        quiet_mlflow()
     out = fn(*args, **kwargs)
     return index, out if isinstance(out, list) else [out]
 
