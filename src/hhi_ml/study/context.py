@@ -127,14 +127,8 @@ class StudyContext:
         return path
 
     def figure(self, fig, name: str) -> Path:
-        from hhi_ml import plots
-        from hhi_ml.io_utils import atomic_path
-
-        path = self.figures / name
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=FIGURE_DPI, format="png")
-        plots.plt.close(fig)
-        return path
+        """``fig`` written (atomically) as ``figures/<name>``, and closed."""
+        return self.figure_png(png_bytes(fig), name)
 
 
 FIGURE_DPI = 110  # the report's figures

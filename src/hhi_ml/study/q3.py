@@ -102,7 +102,7 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                                                             f"seed={int(ctx.cfg.seed)}", *opts["playback"]])),
                           ctx.rate_hz, ctx.manifest.provenance)
         prepared = dict(zip(people, session.prepare(worlds, base)))
-    tasks = []
+    tasks, keys = [], []
     for variant, by_person in decoders.items():
         for backend in opts["backends"]:
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
@@ -118,17 +118,14 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                     closed = dict(others={q: by_person[q] for q in partners}, new_leaders=partners,
                                   admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p])
                 tasks.append((f"q3_{variant}_{backend}_", by_person[p], common, closed))
+                keys.append((variant, backend, p))
     # each (variant, backend, participant) on a worker: the playbacks are independent
-    played = iter(ctx.map(play, tasks))
-    for variant, by_person in decoders.items():
-        for backend in opts["backends"]:
-            for p in people:
-                entry, pngs = next(played)
-                figures += [ctx.figure_png(png, name) for name, png in pngs.items()]
-                results["participants"].setdefault(p, {}).setdefault(variant, {})[backend] = entry
-                collected.setdefault((variant, backend), []).append(entry)
-                ctx.log(f"[q3] {variant} decoder of {p} on {backend}: open loop"
-                        + (", closed loop" if opts["closed_loop"] else ""))
+    for (variant, backend, p), (entry, pngs) in zip(keys, ctx.map(play, tasks)):
+        figures += [ctx.figure_png(png, name) for name, png in pngs.items()]
+        results["participants"].setdefault(p, {}).setdefault(variant, {})[backend] = entry
+        collected.setdefault((variant, backend), []).append(entry)
+        ctx.log(f"[q3] {variant} decoder of {p} on {backend}: open loop"
+                + (", closed loop" if opts["closed_loop"] else ""))
     overall = {}
     for (variant, backend), entries in collected.items():
         o = {"open_loop": _medians([e["open_loop"] for e in entries], OPEN),
