@@ -77,3 +77,15 @@ def test_jerk_oscillation_and_lag():
     leader = 1.0 + 0.2 * np.sin(2 * np.pi * 0.3 * t) + np.clip(t, 0, 1)
     follower = np.concatenate([np.full(25, leader[0]), leader[:-25]])  # 250 ms behind
     assert M.lag_ms(leader, follower, RATE) == pytest.approx(250.0, abs=20.0)
+
+
+def test_lateral_deviation_is_the_nearest_point_of_the_path():
+    """Against every distance, brute force: off the path, on it, beyond its ends, and no samples."""
+    rng = np.random.default_rng(3)
+    poly = np.column_stack([SAMPLED["left_bend"].x, SAMPLED["left_bend"].y])
+    pts = np.vstack([rng.uniform(poly.min(0) - 1.0, poly.max(0) + 1.0, (300, 2)), poly[::97]])
+    brute = np.sqrt(((pts[:, None, :] - poly[None, :, :]) ** 2).sum(-1).min(1))
+    lateral = M.lateral_deviation(pts[:, 0], pts[:, 1], poly)
+    assert lateral == pytest.approx(brute, abs=1e-12)
+    assert np.all(lateral[300:] == 0.0)  # points of the path itself
+    assert M.lateral_deviation([], [], poly).shape == (0,)

@@ -263,3 +263,25 @@ def test_the_analyses_between_grids_run_on_the_workers_in_order():
     assert os.getpid() not in {pid for _, pid in two}
     one = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=1)), _whose, items)
     assert [r for r, _ in one] == [i * i for i in items] and {pid for _, pid in one} == {os.getpid()}
+
+
+def _timed(item: float) -> tuple[float, float, float]:
+    import time
+
+    start = time.monotonic()
+    time.sleep(item)
+    return item, start, time.monotonic()
+
+
+def test_the_costliest_analysis_starts_first():
+    """``costs``: the costly item, last in the list, starts before any cheap one has ended (in list
+    order it would wait for three of them on two workers); the results keep the items' order."""
+    from types import SimpleNamespace
+
+    from hhi_ml.study.context import StudyContext
+
+    items = [0.1] * 7 + [0.3]
+    done = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=2)), _timed, items, costs=items)
+    assert [r for r, _, _ in done] == items
+    costly_start = done[-1][1]
+    assert costly_start < min(end for _, _, end in done[:-1])

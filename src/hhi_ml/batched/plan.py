@@ -23,7 +23,11 @@ from typing import Any, Mapping, Sequence
 
 from hhi_ml.batched.optim import optimizer_settings
 
-DEFAULT_SIZE = 32
+# Members per batch by default. Not "as many as fit": a batch's step streams every member's weights,
+# gradients and optimiser state, and at 32 members of the 3×128 MLP that is ≈ 17 MB a step against a
+# 2 MB L2 per core; 16 trained the same 32 Q2 decoders in ≈ 6 % less CPU time (median of 6
+# alternated runs, two processes at once, as a study runs them), and 8 or 4 were no better.
+DEFAULT_SIZE = 16
 
 
 @functools.lru_cache(maxsize=16)

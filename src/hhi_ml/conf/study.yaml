@@ -21,7 +21,7 @@ study:
   # width, …) train together as one batched network, each with its own data, seed, early stopping
   # and MLflow run (src/hhi_ml/batched). false: every decoder alone, as before.
   batched: true
-  batch_size: auto         # members per batch at most: auto (32) or a number
+  batch_size: auto         # members per batch at most: auto (16) or a number
   batch_memory_mb: 1024    # and what one batch may take (estimated from the configs)
   submitit:
     cluster: slurm           # slurm | local (processes on this machine: a dry run) | debug (in this process)

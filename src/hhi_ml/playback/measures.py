@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -141,11 +142,11 @@ def resemblance(robot: dict, human: dict, rate_hz: float, opts: MeasureOptions =
 def lateral_deviation(x, y, polyline: np.ndarray) -> np.ndarray:
     """Distance [m] of each (x, y) from the nearest point of a densely sampled path (M, 2)."""
     points = np.column_stack([np.asarray(x, float), np.asarray(y, float)])
-    out = np.empty(len(points))
-    for i in range(0, len(points), 512):  # bounded memory: 512 × M distances at a time
-        d = points[i:i + 512, None, :] - polyline[None, :, :]
-        out[i:i + 512] = np.sqrt(np.min(np.einsum("ijk,ijk->ij", d, d), axis=1))
-    return out
+    if not len(points):
+        return np.empty(0)
+    # a k-d tree, not all n × M distances: a study measures thousands of closed-loop runs of
+    # thousands of samples against paths of thousands of points (the same nearest point, exactly)
+    return cKDTree(np.asarray(polyline, float)).query(points)[0]
 
 
 def jerk_rms(speed, rate_hz: float) -> float:

@@ -9,6 +9,7 @@ short dropouts when markers are occluded.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,12 @@ class WrenchSensor:
     force_range: tuple[float, float, float] = (290.0, 290.0, 580.0)
     torque_range: float = 10.0
 
+    @functools.cached_property
+    def _steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(resolution, range) per channel: built once, not at every sample of a closed loop."""
+        return (np.array([self.force_resolution] * 3 + [self.torque_resolution] * 3),
+                np.array([*self.force_range, *(self.torque_range,) * 3]))
+
     def block_bias(self, rng: np.random.Generator) -> np.ndarray:
         return np.concatenate([rng.normal(0, self.force_bias, 3), rng.normal(0, self.torque_bias, 3)])
 
@@ -33,8 +40,7 @@ class WrenchSensor:
         noise = np.concatenate([rng.normal(0, self.force_noise, (len(wrench), 3)),
                                 rng.normal(0, self.torque_noise, (len(wrench), 3))], axis=1)
         raw = wrench + bias + noise
-        res = np.array([self.force_resolution] * 3 + [self.torque_resolution] * 3)
-        limit = np.array([*self.force_range, *(self.torque_range,) * 3])
+        res, limit = self._steps
         clipped = int(np.any(np.abs(raw) > limit, axis=1).sum())
         return np.clip(np.round(raw / res) * res, -limit, limit), clipped
 

@@ -152,9 +152,16 @@ def wrist_torque(k_w, th_lead, th_follow, prev_lead, prev_follow, dt: float) -> 
 
 def handle_frame(f: np.ndarray, thH: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The planar force along the handle's heading and to its left: (f·t(θ_H), f·n(θ_H))."""
-    tH = np.stack([np.cos(thH), np.sin(thH)], axis=1)
-    nH = np.stack([-np.sin(thH), np.cos(thH)], axis=1)
-    return np.einsum("ij,ij->i", f, tH), np.einsum("ij,ij->i", f, nH)
+    c, s = np.cos(thH), np.sin(thH)
+    return f[:, 0] * c + f[:, 1] * s, f[:, 0] * -s + f[:, 1] * c
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a × b of (n, 3) arrays: np.cross's products and differences, in its order (the same
+    numbers), without its broadcasting set-up, which is most of its cost for the one row of a
+    closed-loop step."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def sensor_wrench(f_fwd_H, f_lat_H, f_up, tau_yaw, lever: np.ndarray, grips: np.ndarray) -> np.ndarray:
@@ -162,7 +169,7 @@ def sensor_wrench(f_fwd_H, f_lat_H, f_up, tau_yaw, lever: np.ndarray, grips: np.
     the sensor origin through the grip lever (τ += r × f) and rotated by the grip angles."""
     F_lvl = np.stack([f_lat_H, f_up, f_fwd_H], axis=1)
     T_lvl = np.zeros((len(F_lvl), 3)); T_lvl[:, 1] = tau_yaw
-    T_lvl += np.cross(lever, F_lvl)
+    T_lvl += _cross(lever, F_lvl)
     return np.concatenate([np.einsum("nij,nj->ni", grips, F_lvl), np.einsum("nij,nj->ni", grips, T_lvl)], axis=1)
 
 

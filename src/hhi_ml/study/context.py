@@ -101,13 +101,15 @@ class StudyContext:
         return [f"tracking.log_model={str(self.log_models == 'all').lower()}", "tracking.log_plots=true",
                 f"tracking.plots={GRID_PLOTS}"]
 
-    def map(self, fn, items: Sequence) -> list:
+    def map(self, fn, items: Sequence, costs: Sequence[float] | None = None) -> list:
         """``[fn(item) for item in items]`` on the study's worker processes, in order.
 
         The analyses between grids (Q2's dead time, Q3's playback) are per participant and
         independent; here they used one core while the workers that train sat idle. ``fn`` must be
         a module-level function of picklable arguments. The pool is the grid's (same size, so
         joblib reuses its processes rather than starting others); one item, or one worker, runs here.
+        ``costs``: a relative cost per item; the costliest are started first (so the map does not
+        end on one worker with a heavy item while the other idles), the results still in order.
         """
         items = list(items)
         workers = int(self.study.n_jobs)
@@ -115,7 +117,14 @@ class StudyContext:
             return [fn(item) for item in items]
         from joblib import Parallel, delayed
 
-        return list(Parallel(n_jobs=workers, backend="loky")(delayed(fn)(item) for item in items))
+        order = list(range(len(items)))
+        if costs is not None:
+            order.sort(key=lambda i: -float(costs[i]))  # stable: equal costs keep their order
+        done = Parallel(n_jobs=workers, backend="loky")(delayed(fn)(items[i]) for i in order)
+        out: list = [None] * len(items)
+        for i, result in zip(order, done):
+            out[i] = result
+        return out
 
     def figure_png(self, png: bytes, name: str) -> Path:
         """A figure a worker rendered (:func:`png_bytes`), written as :meth:`figure` writes one."""

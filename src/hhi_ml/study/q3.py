@@ -119,8 +119,10 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                                   admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p])
                 tasks.append((f"q3_{variant}_{backend}_", by_person[p], common, closed))
                 keys.append((variant, backend, p))
-    # each (variant, backend, participant) on a worker: the playbacks are independent
-    for (variant, backend, p), (entry, pngs) in zip(keys, ctx.map(play, tasks)):
+    # each (variant, backend, participant) on a worker: the playbacks are independent; the physics
+    # engine's take about twice the kinematic robot's (its 2 ms steps), so they start first
+    costs = [2.0 if backend == "mujoco" else 1.0 for _, backend, _ in keys]
+    for (variant, backend, p), (entry, pngs) in zip(keys, ctx.map(play, tasks, costs)):
         figures += [ctx.figure_png(png, name) for name, png in pngs.items()]
         results["participants"].setdefault(p, {}).setdefault(variant, {})[backend] = entry
         collected.setdefault((variant, backend), []).append(entry)
