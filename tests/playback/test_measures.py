@@ -89,3 +89,9 @@ def test_lateral_deviation_is_the_nearest_point_of_the_path():
     assert lateral == pytest.approx(brute, abs=1e-12)
     assert np.all(lateral[300:] == 0.0)  # points of the path itself
     assert M.lateral_deviation([], [], poly).shape == (0,)
+    gap = M.lateral_deviation([0.5, np.nan, 0.5], [0.05, 0.0, np.inf], poly)  # a lost sample, a runaway one
+    assert gap[0] == pytest.approx(brute_one(poly, 0.5, 0.05)) and np.isnan(gap[1]) and gap[2] == np.inf
+
+
+def brute_one(poly, x, y):
+    return float(np.sqrt(((poly - [x, y]) ** 2).sum(1).min()))

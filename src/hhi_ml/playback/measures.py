@@ -142,11 +142,17 @@ def resemblance(robot: dict, human: dict, rate_hz: float, opts: MeasureOptions =
 def lateral_deviation(x, y, polyline: np.ndarray) -> np.ndarray:
     """Distance [m] of each (x, y) from the nearest point of a densely sampled path (M, 2)."""
     points = np.column_stack([np.asarray(x, float), np.asarray(y, float)])
-    if not len(points):
-        return np.empty(0)
-    # a k-d tree, not all n × M distances: a study measures thousands of closed-loop runs of
-    # thousands of samples against paths of thousands of points (the same nearest point, exactly)
-    return cKDTree(np.asarray(polyline, float)).query(points)[0]
+    polyline = np.asarray(polyline, float)
+    out = np.empty(len(points))
+    finite = np.isfinite(points).all(axis=1)
+    if finite.any():
+        # a k-d tree, not all n × M distances: a study measures thousands of closed-loop runs of
+        # thousands of samples against paths of thousands of points (the same nearest point, exactly)
+        out[finite] = cKDTree(polyline).query(points[finite])[0]
+    if not finite.all():  # the tree refuses them: NaN stays NaN, a point at infinity is infinitely far
+        d = points[~finite, None, :] - polyline[None, :, :]
+        out[~finite] = np.sqrt(np.min(np.einsum("ijk,ijk->ij", d, d), axis=1))
+    return out
 
 
 def jerk_rms(speed, rate_hz: float) -> float:
