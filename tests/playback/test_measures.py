@@ -84,14 +84,15 @@ def test_lateral_deviation_is_the_nearest_point_of_the_path():
     rng = np.random.default_rng(3)
     poly = np.column_stack([SAMPLED["left_bend"].x, SAMPLED["left_bend"].y])
     pts = np.vstack([rng.uniform(poly.min(0) - 1.0, poly.max(0) + 1.0, (300, 2)), poly[::97]])
-    brute = np.sqrt(((pts[:, None, :] - poly[None, :, :]) ** 2).sum(-1).min(1))
+    brute = _brute(pts, poly)
     lateral = M.lateral_deviation(pts[:, 0], pts[:, 1], poly)
     assert lateral == pytest.approx(brute, abs=1e-12)
     assert np.all(lateral[300:] == 0.0)  # points of the path itself
     assert M.lateral_deviation([], [], poly).shape == (0,)
     gap = M.lateral_deviation([0.5, np.nan, 0.5], [0.05, 0.0, np.inf], poly)  # a lost sample, a runaway one
-    assert gap[0] == pytest.approx(brute_one(poly, 0.5, 0.05)) and np.isnan(gap[1]) and gap[2] == np.inf
+    assert gap[0] == pytest.approx(_brute(np.array([[0.5, 0.05]]), poly)[0]) and np.isnan(gap[1]) and gap[2] == np.inf
 
 
-def brute_one(poly, x, y):
-    return float(np.sqrt(((poly - [x, y]) ** 2).sum(1).min()))
+def _brute(points, poly):
+    """Every point's distance to every point of the path, the smallest."""
+    return np.sqrt(((points[:, None, :] - poly[None, :, :]) ** 2).sum(-1).min(1))

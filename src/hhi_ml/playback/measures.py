@@ -149,9 +149,8 @@ def lateral_deviation(x, y, polyline: np.ndarray) -> np.ndarray:
         # a k-d tree, not all n × M distances: a study measures thousands of closed-loop runs of
         # thousands of samples against paths of thousands of points (the same nearest point, exactly)
         out[finite] = cKDTree(polyline).query(points[finite])[0]
-    if not finite.all():  # the tree refuses them: NaN stays NaN, a point at infinity is infinitely far
-        d = points[~finite, None, :] - polyline[None, :, :]
-        out[~finite] = np.sqrt(np.min(np.einsum("ijk,ijk->ij", d, d), axis=1))
+    # the tree refuses the others: a lost (NaN) sample has no distance, a runaway (infinite) one is infinitely far
+    out[~finite] = np.where(np.isnan(points[~finite]).any(axis=1), np.nan, np.inf)
     return out
 
 
