@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import select
+import socket
 import time
 
 import numpy as np
@@ -121,3 +122,51 @@ def test_forces_must_stay_forces():
     with RdtEmulator(_wrench(5), 100.0) as emu:
         with pytest.raises(HhiError, match="forces to forces"):
             _client(emu, channels=["Tx", "Fy", "Fz", "Fx", "Ty", "Tz"])
+
+
+def _netft_src(emu, **extra):
+    return {"kind": "netft", "address": f"127.0.0.1:{emu.address[1]}", "rate_hz": emu.rate_hz, "calibration": "config",
+            "counts_per_force": 1e6, "counts_per_torque": 1e6, "force_units": "N", "torque_units": "N-m",
+            "units_trusted": False, "calibration_port": None, **extra}
+
+
+def test_config_units_are_confirmed_by_the_sensor():
+    """Issue 19, item 6: source.calibration=config used to take the config's counts unasked — an
+    lbf box read 4.45× too strong. Now the sensor's READCALINFO answer must agree."""
+    from hhi_ml.live.factory import make_source
+
+    with RdtEmulator(_wrench(5), 100.0, force_units="lbf", torque_units="lbf-in") as pounds:
+        with pytest.raises(HhiError) as info:
+            make_source(_netft_src(pounds), Clock(), None, None).close()
+        assert str(info.value) == (f"source.force_units=N source.torque_units=N-m, but the sensor at 127.0.0.1:"
+                                   f"{pounds.tcp_address[1]} reports lbf and lbf-in: set its units on its web page "
+                                   f"(Settings → Units) to N and N-m, as the decoders learnt")
+        # stating the box's units passes the comparison, and is refused as units the decoders never saw
+        with pytest.raises(HhiError, match="reports lbf and lbf-in; expected N and N-m"):
+            make_source(_netft_src(pounds, force_units="lbf", torque_units="lbf-in"), Clock(), None, None).close()
+    with RdtEmulator(_wrench(5), 100.0) as emu:  # N and N-m, 1e6 counts: as the config says
+        assert emu.tcp_address[1] == emu.address[1] - 1  # the Net F/T's layout: commands on RDT port − 1
+        source = make_source(_netft_src(emu), Clock(), None, None)
+        source.close()
+        assert source.scale.tolist() == [1e6] * 6
+        with pytest.raises(HhiError, match=r"source.counts_per_force=100000, but the sensor at 127.0.0.1:\d+ reports "
+                                           r"1e\+06: use source.calibration=tcp"):
+            make_source(_netft_src(emu, counts_per_force=1e5), Clock(), None, None).close()
+        make_source(_netft_src(emu, calibration="tcp"), Clock(), None, None).close()  # calibration_port null found it
+
+
+def test_a_sensor_that_cannot_be_asked_is_refused_unless_trusted():
+    from hhi_ml.live.factory import make_source
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:  # a port where nobody answers
+        probe.bind(("127.0.0.1", 0))
+        closed = probe.getsockname()[1]
+    with RdtEmulator(_wrench(5), 100.0) as emu:  # as a device speaking RDT without the Net F/T's command port
+        with pytest.raises(HhiError) as info:
+            make_source(_netft_src(emu, calibration_port=closed), Clock(), None, None).close()
+        message = str(info.value)
+        assert message.startswith(f"source.calibration=config, asking the units (127.0.0.1:{closed}): cannot read")
+        assert "source.units_trusted=true" in message and "\n" not in message
+        trusted = make_source(_netft_src(emu, calibration_port=closed, units_trusted=True), Clock(), None, None)
+        trusted.close()
+        assert trusted.scale.tolist() == [1e6] * 6

@@ -8,6 +8,7 @@ import pytest
 
 from hhi_ml.errors import HhiError
 from hhi_ml.live import rdt
+from hhi_ml.live.batch import RESTART
 
 
 def test_request_bytes_are_the_manuals():
@@ -48,7 +49,8 @@ def test_tracker_counts_lost_duplicate_reordered_and_restart():
     assert tr.index == 6  # unwrapped position of the last record used: the time base
     restarted = rdt.SequenceTracker()
     restarted.accept(100_000, 5)
-    assert restarted.accept(1, 12) == 1 and restarted.counts["restarts"] == 1  # far behind: the sensor began again
+    assert restarted.accept(1, 12) == RESTART and restarted.counts["restarts"] == 1  # far behind: it began again
+    assert restarted.accept(2, 19) == 1 and restarted.index == 2
 
 
 def test_status_classes():

@@ -82,3 +82,19 @@ def test_input_slower_than_the_decoder_is_refused():
         Resampler(50, 100)
     with pytest.raises(HhiError, match="cutoff_hz"):
         Resampler(1000, 100, cutoff_hz=60)
+
+
+def test_a_restart_marked_in_the_gaps_starts_the_filter_afresh_on_that_sample():
+    from hhi_ml.live import batch
+
+    restart_gap = getattr(batch, "RESTART", -1)  # a gap < 0: the sensor began a new stream there
+    for rate_in in (1000, 100):  # filtered, and passed through
+        rs = Resampler(rate_in, 100, max_fill=20)
+        x = np.vstack([np.full((120, 6), 1.0), np.full((80, 6), 5.0)])
+        gaps = np.zeros(200, np.int64)
+        gaps[120] = restart_gap
+        y, idx, restart = rs.push(x, gaps)
+        assert restart is not None and idx[restart] == 120, rate_in  # the new stream's first sample, reported
+        assert len(idx) == len(set(idx.tolist())) and (np.diff(idx) > 0).all()  # nothing repeated to fill a "gap"
+        np.testing.assert_allclose(y[restart:], 5.0, rtol=1e-12)  # at rest on the new stream: no step through the old state
+        np.testing.assert_allclose(y[:restart], 1.0)

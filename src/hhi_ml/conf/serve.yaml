@@ -21,6 +21,8 @@ model_uri: null            # `hhi-ml serve model=…` sets this
 participant: null          # without model=: serve models:/decoder-<participant>@<alias>
 alias: production
 duration_s: null           # s to serve; null: until {"cmd": "shutdown"} or Ctrl-C
+rest_commands: 5           # zero twists (state stopped) sent on every exit — the end, an error, a signal — one a
+                           # command period apart, before the sockets close: a lossy link may drop some
 deadline_ms: null          # a command later than this after its sample's receipt is a missed deadline (null: one decoder period)
 realtime:
   # The loop's thread under SCHED_FIFO at this priority (Linux; needs root, CAP_SYS_NICE or an rtprio

@@ -17,6 +17,9 @@ from hhi_ml.errors import HhiError
 
 CHANNELS = tuple(WRENCH)
 HEALTHY, WARNING, FAULT = 0, 1, 2  # per-sample status codes (a Net F/T's status word, classified)
+# ``gap`` of a sample that begins a new stream (the sensor or sender restarted): not a count of lost
+# samples but a discontinuity — the filter and the decoder's window start afresh on it.
+RESTART = -1
 
 
 @dataclass
@@ -28,7 +31,7 @@ class Batch:
     t_source: np.ndarray  # (n,) float64 s: the source's own time base (sample index / rate, or its stamps)
     t_recv: np.ndarray  # (n,) float64 s: host monotonic time the datagram reached the kernel
     status: np.ndarray  # (n,) int8: HEALTHY, WARNING or FAULT
-    gap: np.ndarray  # (n,) int64: samples known to be lost just before each one
+    gap: np.ndarray  # (n,) int64: samples known to be lost just before each one; RESTART: a new stream begins
 
     def __len__(self) -> int:
         return len(self.seq)

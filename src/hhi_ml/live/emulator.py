@@ -8,8 +8,11 @@ request, and stops on the stop request. Like the real sensor it serves one clien
 client's start request is ignored while one is streaming. ``script`` injects faults by record
 index: ``drop``, ``duplicate``, ``reorder`` (swap with the next), ``garbage`` (a 20-byte
 datagram), ``status`` (a status word), ``value`` (channel, value in N or N·m), ``pause``
-(seconds of silence), ``burst`` (hold n records and send them at once); ``ignore_starts``
-ignores that many start requests (a busy sensor).
+(seconds of silence), ``burst`` (hold n records and send them at once), ``restart`` (both
+counters begin again at 1, as after a reboot); ``ignore_starts`` ignores that many start
+requests (a busy sensor). ``force_units``/``torque_units`` are what READCALINFO and the page
+report (a box set to lbf). Like a Net F/T, its TCP command port is the RDT port − 1 when that
+is free (49151 for 49152), so ``source.calibration_port: null`` finds it.
 """
 
 from __future__ import annotations
@@ -37,9 +40,9 @@ class RdtEmulator:
     def __init__(self, wrench: np.ndarray, rate_hz: float, *, counts_per_force: float = 1e6,
                  counts_per_torque: float = 1e6, ft_step: int = 1, script: dict | None = None,
                  ignore_starts: int = 0, loop: bool = False, host: str = "127.0.0.1", port: int = 0,
-                 start_rdt: int = 0, start_ft: int = 0):
+                 start_rdt: int = 0, start_ft: int = 0, force_units: str = "N", torque_units: str = "N-m"):
         self.wrench, self.rate_hz = np.asarray(wrench, dtype=np.float64), float(rate_hz)
-        self.cal = rdt.Calibration(counts_per_force, counts_per_torque)
+        self.cal = rdt.Calibration(counts_per_force, counts_per_torque, force_units, torque_units)
         self.ft_step, self.script, self.ignore_starts, self.loop = int(ft_step), dict(script or {}), ignore_starts, loop
         self.start_rdt, self.start_ft = start_rdt, start_ft
         self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -47,13 +50,17 @@ class RdtEmulator:
         self.address = self.udp.getsockname()
         self.tcp = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.tcp.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.tcp.bind((host, 0))
+        try:  # the Net F/T's layout: commands on the RDT port − 1
+            self.tcp.bind((host, self.address[1] - 1))
+        except OSError:
+            self.tcp.bind((host, 0))
         self.tcp.listen(4)
         self.tcp_address = self.tcp.getsockname()
         self.http = http.server.ThreadingHTTPServer((host, 0), self._page_handler())
         self.http_address = self.http.server_address
         self.commands: list[tuple[int, tuple]] = []  # (command, client) as received
         self.sent = 0
+        self._base = 0  # records before the last ``restart``: the counters count from there
         self._burst_left = 0
         self.client = None
         self._streaming = threading.Event()
@@ -144,8 +151,8 @@ class RdtEmulator:
                     self.send_error(404)
                     return
                 body = (f"<?xml version=\"1.0\"?><netftapi2><cfgcpf>{emulator.cal.counts_per_force:.0f}</cfgcpf>"
-                        f"<cfgcpt>{emulator.cal.counts_per_torque:.0f}</cfgcpt><scfgfu>N</scfgfu>"
-                        f"<scfgtu>Nm</scfgtu><comrdtrate>{emulator.rate_hz:.0f}</comrdtrate></netftapi2>").encode()
+                        f"<cfgcpt>{emulator.cal.counts_per_torque:.0f}</cfgcpt><scfgfu>{emulator.cal.force_units}</scfgfu>"
+                        f"<scfgtu>{emulator.cal.torque_units}</scfgtu><comrdtrate>{emulator.rate_hz:.0f}</comrdtrate></netftapi2>").encode()
                 self.send_response(200)
                 self.send_header("Content-Type", "text/xml")
                 self.send_header("Content-Length", str(len(body)))
@@ -156,6 +163,7 @@ class RdtEmulator:
 
     def record_bytes(self, i: int, status: int = 0, wrench=None) -> bytes:
         counts = (self.wrench[i % len(self.wrench)] if wrench is None else np.asarray(wrench)) * self.cal.scale()
+        i -= self._base
         return rdt.record(self.start_rdt + i + 1, self.start_ft + (i + 1) * self.ft_step, status, counts)
 
     def _stream(self) -> None:
@@ -175,6 +183,8 @@ class RdtEmulator:
                 continue
             action = self.script.get(i, ())
             kind = action[0] if action else None
+            if kind == "restart":  # a rebooted sensor: both counters begin again
+                self._base, self.start_rdt, self.start_ft = i, 0, 0
             out = [] if kind == "drop" else [self.record_bytes(
                 i, status=action[1] if kind == "status" else 0,
                 wrench=None if kind != "value" else self._with(i, action[1], action[2]))]

@@ -20,7 +20,19 @@ Explicit limits, timeouts and states, as ros2_control's controllers have them:
 - **Watchdog**: no sample for ``timeout_s``, a fault (NaN, out of the sensor's range, a fault
   status, a decoder that returns NaN once ready) → ``stopping``; back to ``run`` only after
   samples have been healthy for ``healthy_s`` without a break.
+  A sample's age is judged by when it reached the kernel (its receive stamp), not by when the
+  loop got round to it: after a stall of the loop the backlog it reads is old, and a sample
+  older than ``timeout_s`` is never commanded (:meth:`Envelope.check_age`, a timeout fault).
+  No command for longer than ``timeout_s`` while moving (the loop itself stalled: the robot
+  went on with its last command unsupervised) is a timeout too.
+- **Guard stop**: out-of-distribution input only slows the robot (``limited``) — for
+  ``stop_after_s``; if it goes on that long without a break of ``clear_s``, the envelope stops
+  and latches, as a stop on the control port does. It does not start again by itself: whatever
+  made the inputs unlike the decoder's training (another participant, a loose handle, a sensor
+  offset) needs a person to look, and ``{"cmd": "resume"}`` to release it.
 - **Stop / resume**: a stop (the control port) latches until resumed.
+- **Halt**: when the loop ends abnormally (an exception, a second Ctrl-C) there is no time to
+  brake within the limits: :meth:`Envelope.halt` sets both axes to zero, ``stopped``, latched.
 
 Every transition and fault is an event (time, kind, detail) for the session log.
 """
@@ -28,12 +40,14 @@ Every transition and fault is an event (time, kind, detail) for the session log.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, fields
 
 from hhi_ml.errors import HhiError
 
 RUN, LIMITED, STOPPING, STOPPED = "run", "limited", "stopping", "stopped"
 STATES = (RUN, LIMITED, STOPPING, STOPPED)
+EVENTS_KEPT = 10_000  # undrained events kept (the loop drains them after every command)
 
 
 def braking_bound(error: float, step: float, dt: float) -> float:
@@ -100,6 +114,7 @@ class EnvelopeConfig:
     timeout_s: float = 0.1
     healthy_s: float = 0.5
     clear_s: float = 0.5
+    stop_after_s: float = 2.0
 
     @classmethod
     def from_dict(cls, data: dict, key: str = "envelope") -> "EnvelopeConfig":
@@ -110,11 +125,16 @@ class EnvelopeConfig:
                   limited_fraction=float(d.pop("limited_fraction", 0.3)),
                   timeout_s=float(watchdog.get("timeout_ms", 100)) / 1000,
                   healthy_s=float(watchdog.get("healthy_ms", 500)) / 1000,
-                  clear_s=float(guard.get("clear_ms", 500)) / 1000)
+                  clear_s=float(guard.get("clear_ms", 500)) / 1000,
+                  stop_after_s=float(guard.get("stop_after_s", 2.0)))
         if not 0 < cfg.limited_fraction <= 1:
             raise HhiError(f"{key}.limited_fraction={cfg.limited_fraction}: expected a fraction in (0, 1]")
         if not (cfg.timeout_s > 0 and cfg.healthy_s >= 0 and cfg.clear_s >= 0):
             raise HhiError(f"{key}.watchdog: expected timeout_ms > 0 and healthy_ms ≥ 0")
+        if not (cfg.stop_after_s > cfg.clear_s and math.isfinite(cfg.stop_after_s)):
+            raise HhiError(f"{key}.guard.stop_after_s={cfg.stop_after_s:g}: expected a finite number of seconds longer "
+                           f"than clear_ms ({cfg.clear_s * 1000:g} ms): how long out-of-distribution input may last "
+                           f"before the robot stops")
         return cfg
 
 
@@ -128,12 +148,15 @@ class Envelope:
                       _Axis(cfg.angular.max_acceleration, cfg.angular.max_jerk))
         self.state = STOPPED
         self.latched = False
-        self.events: list[tuple[float, str, str]] = []
+        # drained by the loop after every command; bounded for a caller that never drains it
+        self.events: deque[tuple[float, str, str]] = deque(maxlen=EVENTS_KEPT)
         self.counts = {"faults": 0, "timeouts": 0, "out_of_distribution": 0, "limited_commands": 0, "clipped": 0,
-                       **{f"to_{s}": 0 for s in STATES}}
+                       "guard_stops": 0, **{f"to_{s}": 0 for s in STATES}}
         self._last_sample: float | None = None
         self._healthy_since: float | None = None
         self._ood_at = -math.inf
+        self._ood_since = -math.inf  # the start of the current out-of-distribution episode
+        self._last_step = math.inf  # when the last command was made (none yet: no stall to judge)
         self._timed_out = False
         self._in_fault = False
 
@@ -147,18 +170,20 @@ class Envelope:
             self.counts[f"to_{state}"] += 1
             self.state = state
 
-    def sample(self, now: float) -> None:
-        """A healthy sample arrived."""
-        self._last_sample = now
+    def sample(self, received: float) -> None:
+        """A healthy sample arrived; ``received``: when it reached the kernel (host monotonic s)."""
+        self._last_sample = received
         self._timed_out = self._in_fault = False
         if self._healthy_since is None:
-            self._healthy_since = now
+            self._healthy_since = received
 
-    def fault(self, now: float, kind: str, detail: str = "", *, arrived: bool = False) -> None:
+    def fault(self, now: float, kind: str, detail: str = "", *, arrived: bool = False,
+              received: float | None = None) -> None:
         """Something the robot must not act on: stop, and restart the healthy clock. ``arrived``:
-        an unhealthy sample came (the stream is alive, so it is not also a timeout)."""
+        an unhealthy sample came (the stream is alive, so it is not also a timeout), at
+        ``received`` (its kernel stamp; ``now`` if not given)."""
         if arrived:
-            self._last_sample = now
+            self._last_sample = now if received is None else received
         if not self._in_fault or kind == "timeout":
             self._event(now, f"fault:{kind}", detail)  # the first of an episode, not every sample of it
         self._in_fault = True
@@ -171,8 +196,13 @@ class Envelope:
         self.counts["out_of_distribution"] += 1
         if now - self._ood_at >= self.cfg.clear_s:  # one event per episode, not per sample
             self._event(now, "guard", detail)
+            self._ood_since = now
         self._ood_at = now
-        if self.state == RUN:
+        if now - self._ood_since >= self.cfg.stop_after_s and not self.latched:
+            # slowed for stop_after_s and still unlike its training: stop, and wait for a person
+            self.counts["guard_stops"] += 1
+            self.stop(now, f"guard: out of distribution for {(now - self._ood_since) * 1000:.0f} ms ({detail})")
+        elif self.state == RUN:
             self._go(now, LIMITED, "inputs out of the decoder's training distribution")
 
     def stop(self, now: float, why: str = "stop requested") -> None:
@@ -185,15 +215,34 @@ class Envelope:
         if self.latched:
             self._event(now, "resume", "")
         self.latched = False
+        self._ood_since = self._ood_at = -math.inf  # a guard stop's episode is over: slowed first, again
+
+    def halt(self, now: float, why: str) -> None:
+        """The loop is ending abnormally: zero at once (no braking), ``stopped``, latched."""
+        self.latched = True
+        for ax in self._axes:
+            ax.x = ax.a = 0.0
+        self._go(now, STOPPED, why)
+
+    def check_age(self, now: float, received: float) -> None:
+        """The sample about to be commanded reached the kernel at ``received``: older than the
+        timeout, it is a timeout (a backlog after the loop stalled), never a command."""
+        if now - received > self.cfg.timeout_s:
+            self._timeout(now, f"the sample to command arrived {(now - received) * 1000:.0f} ms ago")
+
+    def _timeout(self, now: float, detail: str) -> None:
+        if not self._timed_out:
+            self._timed_out = True
+            self.counts["timeouts"] += 1
+            self.fault(now, "timeout", detail)
+        self._healthy_since = None
 
     # -- per command ----------------------------------------------------------------------
     def _update(self, now: float, ready: bool) -> None:
-        if self._last_sample is None or now - self._last_sample > self.cfg.timeout_s:
-            if not self._timed_out and self._last_sample is not None:
-                self._timed_out = True
-                self.counts["timeouts"] += 1
-                self.fault(now, "timeout", f"no sample for {(now - self._last_sample) * 1000:.0f} ms")
+        if self._last_sample is None:
             self._healthy_since = None
+        elif now - self._last_sample > self.cfg.timeout_s:
+            self._timeout(now, f"no sample for {(now - self._last_sample) * 1000:.0f} ms")
         if self.state == STOPPING and all(ax.x == 0.0 and ax.a == 0.0 for ax in self._axes):
             self._go(now, STOPPED, "at rest")
         if self.state == STOPPED and not self.latched and ready and self._healthy_since is not None \
@@ -210,6 +259,10 @@ class Envelope:
         has no full window (its NaN), which holds the robot stopped, or stops it if moving."""
         if self.state in (RUN, LIMITED) and not (ready and math.isfinite(target_v) and math.isfinite(target_w)):
             self.fault(now, "decoder", "no finite twist from the decoder")
+        if self.state in (RUN, LIMITED) and now - self._last_step > self.cfg.timeout_s:
+            # the robot went that long on its last command, unsupervised: the loop stalled
+            self._timeout(now, f"no command for {(now - self._last_step) * 1000:.0f} ms (the loop stalled)")
+        self._last_step = now
         self._update(now, ready)
         moving = self.state in (RUN, LIMITED)
         scale = self.cfg.limited_fraction if self.state == LIMITED else 1.0

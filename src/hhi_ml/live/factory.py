@@ -2,7 +2,9 @@
 
 :func:`serve` builds the source, the decoder slot, the filter, the shaper, the envelope, the
 sinks, the control port and the recorder, runs the loop and always closes what it opened —
-the source's stop command, the robot at rest, the recording finished — also when it fails.
+the source's stop command, the robot at rest, the recording finished — also when it fails:
+the loop sends its zero twists on every exit before it returns or raises (so before any sink
+is closed here), and one thing failing to close does not leave the others open.
 Nothing here knows Hydra or MLflow: decoders come from the ``load`` function it is given.
 """
 
@@ -15,7 +17,6 @@ from pathlib import Path
 from typing import Callable
 
 from hhi_ml.errors import HhiError
-from hhi_ml.live import rdt
 from hhi_ml.live.batch import CHANNELS
 from hhi_ml.live.control import ControlPort
 from hhi_ml.live.envelope import Envelope, EnvelopeConfig
@@ -44,25 +45,28 @@ def decoder_uri(cfg: dict) -> str:
 def make_source(src: dict, clock: Clock, participant: str | None, decoder):
     kind = src.get("kind")
     if kind == "netft":
-        from hhi_ml.live.netft import NetFTSource, read_calibration_tcp, read_calibration_xml
+        from hhi_ml.live.netft import (NetFTSource, calibration_port, config_calibration, read_calibration_tcp,
+                                       read_calibration_xml)
 
         address = parse_address(src["address"], "source.address")
         how = src.get("calibration", "config")
         if how == "config":
-            cal = rdt.Calibration(float(src["counts_per_force"]), float(src["counts_per_torque"]))
+            cal = config_calibration(src, address)  # its units confirmed by the sensor
         elif how == "tcp":
-            cal = read_calibration_tcp(address[0], int(src.get("calibration_port", rdt.CALIBRATION_PORT)))
+            cal = read_calibration_tcp(address[0], calibration_port(src, address))
         elif how == "xml":
             cal = read_calibration_xml(address[0], int(src.get("http_port", 80)))
         else:
             raise HhiError(f"source.calibration={how!r}: expected config, tcp or xml")
         return NetFTSource(address, float(src["rate_hz"]), cal, src.get("channels") or list(CHANNELS), clock,
                            start_attempts=int(src.get("start_attempts", 5)),
-                           retry_s=float(src.get("retry_ms", 100)) / 1000, bias_on_start=bool(src.get("bias_on_start")))
+                           retry_s=float(src.get("retry_ms", 100)) / 1000, bias_on_start=bool(src.get("bias_on_start")),
+                           rate_tolerance=float(src.get("rate_tolerance", 0.05)))
     if kind == "udp":
         from hhi_ml.live.sources import UdpJsonSource
 
-        return UdpJsonSource(parse_address(src["address"], "source.address"), float(src["rate_hz"]), clock)
+        return UdpJsonSource(parse_address(src["address"], "source.address"), float(src["rate_hz"]), clock,
+                             rate_tolerance=float(src.get("rate_tolerance", 0.05)))
     if kind == "replay":
         from hhi_ml.live.sources import ReplaySource
 
@@ -72,7 +76,8 @@ def make_source(src: dict, clock: Clock, participant: str | None, decoder):
         from hhi_ml.live.sources import LslSource
 
         return LslSource.find(src.get("name"), src.get("type"), src.get("channels") or list(CHANNELS),
-                              float(src.get("resolve_timeout_s", 5)), src.get("rate_hz"))
+                              float(src.get("resolve_timeout_s", 5)), src.get("rate_hz"),
+                              rate_tolerance=float(src.get("rate_tolerance", 0.05)))
     raise HhiError(f"source.kind={kind!r}: expected one of {', '.join(SOURCES)} (source=netft|udp|replay|lsl)")
 
 
@@ -120,6 +125,28 @@ def realtime_priority(cfg: dict) -> int | None:
     return value
 
 
+def close_all(opened: list, quiet: bool) -> None:
+    """Close everything, newest first, each whatever the others did; the first failure raised
+    after, unless ``quiet`` (an error is already on its way: that one is reported)."""
+    first = None
+    for thing in reversed(opened):
+        try:
+            thing.close()
+        except Exception as exc:
+            first = first or exc
+    if first is not None and not quiet:
+        raise first
+
+
+def rest_commands(cfg: dict) -> int:
+    """``rest_commands``: zero twists sent on every exit of the loop (at least one)."""
+    value = cfg.get("rest_commands", 5)
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
+        raise HhiError(f"rest_commands={value!r}: expected a whole number 1…100 (zero twists sent, one a "
+                       f"command period apart, whenever the loop ends)")
+    return value
+
+
 def serve(cfg: dict, load: Callable[[str], object], *, on_ready: Callable | None = None) -> dict:
     """Serve until ``duration_s``, a shutdown message or the end of a finite source; the summary.
     ``on_ready(server)`` is called once everything is open (tests learn the bound ports)."""
@@ -139,7 +166,7 @@ def serve(cfg: dict, load: Callable[[str], object], *, on_ready: Callable | None
     shaper = shaper_from_config(robot, cfg["shaper"])
     src = dict(cfg["source"])
     ranges = sensor_range(src.get("range", [1000] * 3 + [100] * 3))
-    opened = []
+    opened, ended = [], False
     try:
         source = make_source(src, clock, active.participant, decoder)
         opened.append(source)
@@ -182,7 +209,7 @@ def serve(cfg: dict, load: Callable[[str], object], *, on_ready: Callable | None
                         switch={"load": load, "alias": cfg.get("alias") or "production", "z_limit": z,
                                 "output_z_limit": oz},
                         duration_s=cfg.get("duration_s"), deadline_s=None if deadline is None else float(deadline) / 1000,
-                        realtime_priority=realtime_priority(cfg))
+                        realtime_priority=realtime_priority(cfg), rest_commands=rest_commands(cfg))
         if on_ready:
             on_ready(server)
         try:
@@ -195,7 +222,7 @@ def serve(cfg: dict, load: Callable[[str], object], *, on_ready: Callable | None
         summary["control_address"] = None if control is None else list(control.address)
         if recorder:
             summary["session"] = str(recorder.finish(summary, rosbag=bool(rec.get("rosbag"))))
+        ended = True
         return summary
     finally:
-        for thing in reversed(opened):
-            thing.close()
+        close_all(opened, quiet=not ended)

@@ -73,6 +73,41 @@ def hold(wrench: np.ndarray, reason: np.ndarray, last_good: np.ndarray) -> tuple
 SMALL = 16  # batches up to this size are checked in Python floats (the loop's usual 1–2 samples)
 
 
+def finite(values: np.ndarray) -> bool:
+    """Every value of every channel finite (a few rows in Python floats, as :func:`healthy`)."""
+    if len(values) > SMALL:
+        return bool(np.isfinite(values).all())
+    for row in values.tolist():
+        for v in row:
+            if v - v != 0.0:  # NaN and ±inf
+                return False
+    return True
+
+
+def hold_lost(values: np.ndarray, before: np.ndarray | None, lost: np.ndarray) -> tuple[np.ndarray, dict[int, float]]:
+    """Every channel finite, for the filter: a non-finite value becomes the last finite one of its
+    channel (from ``before``, the row filtered before this batch; 0 before a channel ever had
+    one). ``lost``: channels whose newest value was not finite, updated in place. A channel finite
+    again after being lost takes its first new value from the batch's start (what came before is
+    meaningless) and is returned with that value ({channel: value}), so its filter can restart on it.
+
+    The health check sees the raw values first: this only keeps a channel no decoder reads now
+    (or a fault already reported) from poisoning the state a later decoder would read."""
+    values = values.copy()
+    bad = ~np.isfinite(values)
+    recovered = {}
+    for c in np.flatnonzero(bad.any(axis=0) | lost).tolist():
+        x, b = values[:, c], bad[:, c]  # a view: filled in place
+        good = np.flatnonzero(~b)
+        start = 0.0 if before is None else float(before[c])
+        if lost[c] and len(good):
+            start = recovered[c] = float(x[good[0]])
+        index = np.maximum.accumulate(np.where(b, -1, np.arange(len(x))))  # the last finite row at or before each
+        x[:] = np.where(index >= 0, x[np.maximum(index, 0)], start)
+        lost[c] = b[-1]
+    return values, recovered
+
+
 def limit_pairs(columns: np.ndarray, limits: np.ndarray) -> tuple[tuple[int, float], ...]:
     """(channel, |limit|) of the channels checked, for :func:`healthy`."""
     return tuple(zip(np.asarray(columns).tolist(), np.asarray(limits)[columns].tolist()))

@@ -2,10 +2,13 @@
 
 The client asks the sensor's UDP port (49152) for endless real-time streaming, reads 36-byte
 records, drops the wrong-sized, duplicated and reordered ones (counted), counts the lost ones
-from the signed 32-bit step of ``rdt_sequence``, classifies the status word (0 healthy,
-0x80010000 a monitor warning, anything else a fault) and scales counts to N and N·m with the
-counts-per-force/torque of the config or of the sensor itself (TCP READCALINFO on port 49151,
-or its ``netftapi2.xml`` page). On close it sends the stop command.
+from the signed 32-bit step of ``rdt_sequence``, marks a restarted stream (``RESTART``: the
+rules are :mod:`hhi_ml.live.sequence`'s), classifies the status word (0 healthy, 0x80010000 a
+monitor warning, anything else a fault) and scales counts to N and N·m with the
+counts-per-force/torque of the config — whose units the sensor confirms — or of the sensor itself
+(TCP READCALINFO on port 49151, or its ``netftapi2.xml`` page). Over the first 0.4 s it measures
+the rate records arrive at and refuses another than ``source.rate_hz``
+(:mod:`hhi_ml.live.arrival`). On close it sends the stop command.
 
 A Net F/T streams to one client at a time: a second client's start request takes the stream
 over or is ignored, depending on firmware. If no record arrives after the start request it is
@@ -23,15 +26,17 @@ import numpy as np
 
 from hhi_ml.errors import HhiError
 from hhi_ml.live import rdt
-from hhi_ml.live.batch import FAULT, HEALTHY, WARNING, Batch, channel_map, place
+from hhi_ml.live.arrival import ArrivalRate, measure
+from hhi_ml.live.batch import FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
 from hhi_ml.live.net import Clock, Receiver, format_address
 
 _STATUS = {"healthy": HEALTHY, "warning": WARNING, "fault": FAULT}
 
 
-def read_calibration_tcp(host: str, port: int = rdt.CALIBRATION_PORT, timeout_s: float = 2.0) -> rdt.Calibration:
-    """Counts per force/torque from the sensor's TCP command port (READCALINFO)."""
-    where = f"source.calibration=tcp ({host}:{port})"
+def read_calibration_tcp(host: str, port: int = rdt.CALIBRATION_PORT, timeout_s: float = 2.0,
+                         why: str = "source.calibration=tcp") -> rdt.Calibration:
+    """Counts per force/torque and units from the sensor's TCP command port (READCALINFO)."""
+    where = f"{why} ({host}:{port})"
     try:
         with socket.create_connection((host, port), timeout=timeout_s) as sock:
             sock.sendall(rdt.calinfo_request())
@@ -58,12 +63,44 @@ def read_calibration_xml(host: str, port: int = 80, timeout_s: float = 2.0) -> r
     return rdt.parse_calibration_xml(text, f"source.calibration=xml ({url})")
 
 
+def calibration_port(src: dict, address: tuple[str, int]) -> int:
+    """``source.calibration_port``, or (null) the RDT port − 1: 49151 beside a Net F/T's 49152."""
+    port = src.get("calibration_port")
+    return int(port) if port is not None else address[1] - 1
+
+
+def config_calibration(src: dict, address: tuple[str, int], timeout_s: float = 2.0) -> rdt.Calibration:
+    """``source.calibration=config``: the counts and units the config states, confirmed by the
+    sensor's own READCALINFO answer — a box set to lbf reads 4.45× too strong under counts per N.
+    A sensor that cannot be asked is refused too (fail safe), unless ``source.units_trusted``."""
+    stated = rdt.Calibration(float(src["counts_per_force"]), float(src["counts_per_torque"]),
+                             rdt.unit_name(src.get("force_units", "N")), rdt.unit_name(src.get("torque_units", "N-m")))
+    if src.get("units_trusted"):
+        return stated
+    port = calibration_port(src, address)
+    try:
+        told = read_calibration_tcp(address[0], port, timeout_s, why="source.calibration=config, asking the units")
+    except HhiError as exc:
+        raise HhiError(f"{exc}; the stated units are not used unconfirmed: set source.calibration_port, or "
+                       f"source.units_trusted=true for a device that cannot be asked") from None
+    if (told.force_units, told.torque_units) != (stated.force_units, stated.torque_units):
+        raise HhiError(f"source.force_units={stated.force_units} source.torque_units={stated.torque_units}, but the "
+                       f"sensor at {address[0]}:{port} reports {told.force_units} and {told.torque_units}: set its units "
+                       f"on its web page (Settings → Units) to N and N-m, as the decoders learnt")
+    for name, mine, its in (("counts_per_force", stated.counts_per_force, told.counts_per_force),
+                            ("counts_per_torque", stated.counts_per_torque, told.counts_per_torque)):
+        if abs(mine - its) > 1e-6 * abs(its):
+            raise HhiError(f"source.{name}={mine:g}, but the sensor at {address[0]}:{port} reports {its:g}: "
+                           f"use source.calibration=tcp to take the sensor's, or correct source.{name}")
+    return stated
+
+
 class NetFTSource:
     kind = "netft"
 
     def __init__(self, address: tuple[str, int], rate_hz: float, calibration: rdt.Calibration, channels,
                  clock: Clock, *, start_attempts: int = 5, retry_s: float = 0.1, bias_on_start: bool = False,
-                 restart_after_s: float = 1.0):
+                 restart_after_s: float = 1.0, rate_tolerance: float = 0.05):
         if not rate_hz > 0:
             raise HhiError(f"source.rate_hz={rate_hz}: expected the sensor's RDT output rate in Hz (> 0)")
         self.address, self.rate_hz, self.clock = address, float(rate_hz), clock
@@ -76,7 +113,9 @@ class NetFTSource:
         self._plain = bool((self.targets == np.arange(6)).all() and (self.signs == 1.0).all())
         self.start_attempts, self.retry_s = int(start_attempts), float(retry_s)
         self.bias_on_start, self.restart_after_s = bool(bias_on_start), float(restart_after_s)
-        self.tracker = rdt.SequenceTracker()
+        self.tracker = rdt.SequenceTracker(self.rate_hz)
+        self.events = self.tracker.events  # restarts, drained by the loop
+        self.arrival = ArrivalRate(self.rate_hz, rate_tolerance, events=self.events)
         self.counts = {"wrong_size": 0, "warnings": 0, "faults": 0, "restart_requests": 0}
         self.last_status = 0
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -124,6 +163,7 @@ class NetFTSource:
         if self._last_record >= 0 and now - self._last_record > self.restart_after_s:
             self._send(rdt.CMD_START_REALTIME)
             self.counts["restart_requests"] += 1
+            self.tracker.stream.expect_restart()  # its answer begins a new stream at rdt_sequence 1
             self._last_record = now
 
     def close(self) -> None:
@@ -144,9 +184,10 @@ class NetFTSource:
                 self.counts["wrong_size"] += 1
                 continue
             rdt_seq, ft_seq, status, raw = parsed
-            step = self.tracker.accept(rdt_seq, ft_seq)
+            step = self.tracker.accept(rdt_seq, ft_seq, t_recv)
             if not step:
                 continue
+            measure(self.arrival, t_recv, step)
             kind = _STATUS[rdt.classify_status(status)]
             if kind != HEALTHY:
                 self.counts["warnings" if kind == WARNING else "faults"] += 1
@@ -154,7 +195,7 @@ class NetFTSource:
             if self._t0_index is None:
                 self._t0_index = self.tracker.index
             t_source = (self.tracker.index - self._t0_index) / self.rate_hz
-            rows.append((ft_seq, t_source, t_recv, kind, step - 1))
+            rows.append((ft_seq, t_source, t_recv, kind, RESTART if step == RESTART else step - 1))
             counts.append(raw)
             self._last_record = t_recv
         if not rows:
@@ -164,4 +205,4 @@ class NetFTSource:
 
     @property
     def stats(self) -> dict:
-        return {**self.tracker.counts, **self.counts, "last_status": f"0x{self.last_status:08x}"}
+        return {**self.tracker.counts, **self.counts, **self.arrival.stats, "last_status": f"0x{self.last_status:08x}"}

@@ -18,13 +18,15 @@ the sockets are in :mod:`hhi_ml.live.netft`. All integers are big-endian (networ
 
 from __future__ import annotations
 
+import math
 import re
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from hhi_ml.errors import HhiError
+from hhi_ml.live.sequence import StreamTracker
 
 HEADER = 0x1234
 RDT_PORT, CALIBRATION_PORT = 49152, 49151
@@ -39,9 +41,6 @@ STATUS_HEALTHY = 0x00000000
 STATUS_MONITOR_WARNING = 0x80010000  # a monitor condition tripped: reported, not a fault
 FORCE_UNITS = {1: "lbf", 2: "N", 3: "klbf", 4: "kN", 5: "kgf", 6: "gf"}
 TORQUE_UNITS = {1: "lbf-in", 2: "lbf-ft", 3: "N-m", 4: "N-mm", 5: "kgf-cm", 6: "kN-m"}
-# Records further behind than this are a restarted stream (the sensor began again at 0),
-# not a reordered datagram: UDP reorders by a few packets, never by thousands.
-REORDER_WINDOW = 1024
 
 
 def request(command: int, count: int = 0) -> bytes:
@@ -76,43 +75,46 @@ def seq_step(new: int, old: int) -> int:
     return ((int(new) - int(old) + 2**31) & 0xFFFFFFFF) - 2**31
 
 
-@dataclass
 class SequenceTracker:
-    """Accept or drop records by their two counters; count what was lost, duplicated, reordered.
+    """Accept or drop records by their two counters (the rules: :class:`~hhi_ml.live.sequence.StreamTracker`).
 
-    A record is used when both its rdt and ft steps are ≥ 1 (ft advances by the sensor's
-    internal/RDT rate ratio, so only rdt counts losses: a step of n > 1 is n − 1 records lost).
-    A step below 1 is a duplicate (0) or a late, reordered record (< 0): dropped, counted.
-    A step more than :data:`REORDER_WINDOW` behind is a restarted stream: accepted, counted.
-    ``index`` is the unwrapped rdt position of the last accepted record (the time base).
+    ``rdt_sequence`` orders the records and counts the lost ones (a step of n > 1 is n − 1
+    records lost); ``ft_sequence`` advances by the sensor's internal/RDT rate ratio, so it only
+    tells a record that did not advance (a duplicate) from one whose sensor began counting again
+    (it went back while rdt went on: a reboot). A re-requested stream starts again at rdt 1:
+    behind the last record but never lost, so a new stream, not a reorder — also after a short
+    stream. ``index`` is the unwrapped position of the last record used (the time base).
     """
 
-    counts: dict = field(default_factory=lambda: {"received": 0, "lost": 0, "duplicates": 0, "reordered": 0,
-                                                  "restarts": 0})
-    last_rdt: int | None = None
-    last_ft: int | None = None
-    index: int = -1
+    def __init__(self, rate_hz: float | None = None):
+        self.stream = StreamTracker(rate_hz)
+        self.counts, self.events = self.stream.counts, self.stream.events
+        self.last_rdt: int | None = None
+        self.last_ft: int | None = None
 
-    def accept(self, rdt: int, ft: int) -> int:
-        """The number of records between this one and the last accepted (1 = next in line),
-        or 0 if this record is to be dropped."""
-        self.counts["received"] += 1
+    @property
+    def index(self) -> int:
+        return self.stream.index
+
+    def accept(self, rdt: int, ft: int, t_recv: float = math.nan) -> int:
+        """1 + records lost before this one, 0 if it is to be dropped, or :data:`~hhi_ml.live.batch.RESTART`."""
         if self.last_rdt is None:
-            step = 1
+            step = self.stream.accept(1, t_recv)
         else:
-            step = seq_step(rdt, self.last_rdt)
-            ft_step = seq_step(ft, self.last_ft)
-            if step < -REORDER_WINDOW:  # the sensor restarted its stream
-                self.counts["restarts"] += 1
-                step = 1
-            elif step < 1 or ft_step < 1:
-                self.counts["duplicates" if step == 0 or ft_step == 0 else "reordered"] += 1
-                return 0
+            rdt_step, ft_step = seq_step(rdt, self.last_rdt), seq_step(ft, self.last_ft)
+            if rdt_step >= 1 and ft_step < 0:  # the sensor's sample counter began again
+                self.counts["received"] += 1
+                step = self.stream.restart(t_recv, self._describe(rdt, ft))
+            elif rdt_step >= 1 and ft_step == 0:
+                step = self.stream.accept(0, t_recv)  # a record that did not advance: a duplicate
             else:
-                self.counts["lost"] += step - 1
-        self.last_rdt, self.last_ft = rdt, ft
-        self.index += step
+                step = self.stream.accept(rdt_step, t_recv, lambda: self._describe(rdt, ft))
+        if step:
+            self.last_rdt, self.last_ft = rdt, ft
         return step
+
+    def _describe(self, rdt: int, ft: int) -> str:
+        return f"rdt_sequence {self.last_rdt} → {rdt}, ft_sequence {self.last_ft} → {ft}"
 
 
 def classify_status(status: int) -> str:
@@ -164,7 +166,13 @@ def parse_calinfo(data: bytes, where: str) -> Calibration:
     return Calibration(float(cpf), float(cpt), FORCE_UNITS.get(fu, f"unit {fu}"), TORQUE_UNITS.get(tu, f"unit {tu}"))
 
 
-_XML_UNITS = {"N": "N", "Nm": "N-m", "N-m": "N-m", "lbf": "lbf", "lbf-in": "lbf-in", "kN": "kN", "N-mm": "N-mm"}
+_XML_UNITS = {"N": "N", "Nm": "N-m", "N-m": "N-m", "N·m": "N-m", "lbf": "lbf", "lbf-in": "lbf-in", "kN": "kN",
+              "N-mm": "N-mm"}
+
+
+def unit_name(text) -> str:
+    """A unit as the sensor names it (``Nm`` and ``N·m`` are ``N-m``)."""
+    return _XML_UNITS.get(str(text).strip(), str(text).strip())
 
 
 def parse_calibration_xml(text: str, where: str) -> Calibration:

@@ -18,8 +18,13 @@ decimated:
   ``predict`` on the same samples.
 
 Lost samples (a sequence gap) are filled by holding the last value, up to ``max_fill``;
-a longer gap restarts the filter on the next sample and reports a discontinuity, after which
-the decoder's window must be refilled (the loop resets it).
+a longer gap — or a sample marked :data:`~hhi_ml.live.batch.RESTART` (``gap < 0``: the sensor
+began a new stream) — restarts the filter on that sample and reports a discontinuity, after
+which the decoder's window must be refilled (the loop resets it).
+
+Values must be finite: an IIR filter's state keeps a NaN for good. The loop holds a lost
+channel's last finite value and, when it is finite again, restarts that channel's filter
+(:meth:`Resampler.restart_channel`).
 """
 
 from __future__ import annotations
@@ -67,6 +72,15 @@ class Resampler:
         self._acc = self._q - self._p
         self._last = None
 
+    def restart_channel(self, channel: int, value: float) -> None:
+        """One channel's filter at rest on ``value``, the others untouched: it was lost (held, or
+        never finite) and is back."""
+        if self._last is not None:
+            self._last[channel] = value
+        if not self.passthrough and self._zi is not None:
+            for (z0, z1), (u0, u1) in zip(self._zi, self._zi_unit.tolist()):
+                z0[channel], z1[channel] = u0 * value, u1 * value
+
     @property
     def delay_s(self) -> float:
         """The filter's group delay at low frequency (0 when passing through)."""
@@ -77,16 +91,17 @@ class Resampler:
 
     def push(self, values: np.ndarray, gaps: np.ndarray) -> tuple[np.ndarray, np.ndarray, int | None]:
         """Decoder-rate samples for input rows ``values`` (n, channels) in time order, with
-        ``gaps[i]`` samples lost just before row i. Returns (samples (m, channels), the index
-        into ``values`` of the newest input each one used (−1: the previous batch's last),
-        the first output after a gap longer than ``max_fill`` or None)."""
+        ``gaps[i]`` samples lost just before row i (``RESTART``, negative: a new stream begins
+        there). Returns (samples (m, channels), the index into ``values`` of the newest input
+        each one used (−1: the previous batch's last), the first output after a gap longer than
+        ``max_fill`` or a restart, or None)."""
         values = np.asarray(values, dtype=np.float64)
         gaps = np.asarray(gaps, dtype=np.int64)
         if not gaps.any():  # the usual case, kept cheap: the loop calls this for every datagram
             out, index = self._lean(values) if not self.passthrough and self._zi is not None and len(values) \
                 else self._segment(values, None)
             return out, index, None
-        long = np.flatnonzero(gaps > self.max_fill)
+        long = np.flatnonzero((gaps > self.max_fill) | (gaps < 0))
         if not len(long):
             out, index = self._segment(values, gaps)
             return out, index, None

@@ -77,7 +77,9 @@ class SessionRecorder:
         self._buffers["commands"].append(row)
 
     def event(self, t: float, kind: str, detail: str = "") -> None:
-        self._buffers["events"].append((t, kind, detail))
+        # text from the network (a control message) may hold what UTF-8 cannot (a lone surrogate),
+        # which would fail the whole chunk's Parquet write: such characters are escaped instead
+        self._buffers["events"].append((t, _utf8(str(kind)), _utf8(str(detail))))
 
     def maybe_flush(self, now: float) -> None:
         if now >= self._next_flush:
@@ -147,6 +149,14 @@ class SessionRecorder:
                           self.directory / "session.json")
         shutil.rmtree(self.chunks, ignore_errors=True)
         return self.directory
+
+
+def _utf8(text: str) -> str:
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def _concatenate(batches: list) -> dict[str, np.ndarray]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import threading
 import time
 
 import numpy as np
@@ -83,27 +84,63 @@ class RobotSink:
 
 
 class StatusLine:
-    """A live terminal line (``rich``): command rate, p99 latency, the command, state, counters."""
+    """A live terminal line (``rich``): command rate, p99 latency, the command, state, counters.
 
-    def __init__(self, every_s: float = 0.5, robot: RobotSink | None = None):
+    Drawn by its own thread: the loop only hands over the newest values (one slot, overwritten —
+    a line not drawn yet is dropped, never queued, and the loop never waits). A terminal write
+    can block for as long as the terminal likes (Ctrl-S, a slow SSH link); it blocks this thread,
+    not the real-time one."""
+
+    def __init__(self, every_s: float = 0.5, robot: RobotSink | None = None, file=None):
         from rich.console import Console
         from rich.live import Live
         from rich.text import Text
 
         self._Text = Text
-        self.console = Console(stderr=True)
+        self.console = Console(stderr=True) if file is None else Console(file=file, force_terminal=True)
         self._live = Live(Text("starting…"), console=self.console, auto_refresh=False, transient=False)
-        self._live.start()
         self.every_s, self.robot = float(every_s), robot
         self._next = 0.0
         self._count_at, self._t_at = 0, time.monotonic()
+        self.counts = {"handed": 0, "drawn": 0, "dropped": 0}
+        self._latest = None  # the newest values not drawn yet
+        self._wake = threading.Event()
+        self._closing = False
+        self._thread = threading.Thread(target=self._draw_loop, name="hhi-ml-status", daemon=True)
+        self._thread.start()
 
     def due(self, now: float) -> bool:
         return now >= self._next
 
     def show(self, now: float, commands: int, latencies: np.ndarray, message: dict, counters: dict) -> None:
-        """Redraw (called after a command has gone out, never before)."""
+        """Hand the newest values to the drawing thread (called after a command has gone out;
+        ``latencies`` must be the caller's copy). Never waits."""
         self._next = now + self.every_s
+        robot = None if self.robot is None else self.robot.state
+        if self._latest is not None:
+            self.counts["dropped"] += 1
+        self._latest = (now, commands, latencies, dict(message), dict(counters), robot)
+        self.counts["handed"] += 1
+        self._wake.set()
+
+    def _draw_loop(self) -> None:
+        from hhi_ml.live import realtime
+
+        realtime.background()  # never ahead of the loop, whatever thread started it
+        try:
+            self._live.start()
+            while not self._closing:
+                self._wake.wait()
+                self._wake.clear()
+                latest, self._latest = self._latest, None
+                if latest is not None:
+                    self._draw(*latest)
+                    self.counts["drawn"] += 1
+            self._live.stop()
+        except Exception:  # a terminal gone away (a closed SSH session): the robot does not need the line
+            pass
+
+    def _draw(self, now: float, commands: int, latencies: np.ndarray, message: dict, counters: dict, robot) -> None:
         rate = (commands - self._count_at) / max(now - self._t_at, 1e-9)
         self._count_at, self._t_at = commands, now
         p99 = float(np.percentile(latencies, 99)) * 1000 if len(latencies) else float("nan")
@@ -113,10 +150,12 @@ class StatusLine:
         text.append(f"  v {message['v']:+.2f} m/s  ω {message['omega']:+.2f} rad/s  {message.get('participant') or ''}")
         text.append(f"  {rate:5.0f} cmd/s  p99 {p99:.2f} ms")
         text.append("  " + "  ".join(f"{k} {v}" for k, v in counters.items() if v))
-        if self.robot is not None:
-            s = self.robot.state
-            text.append(f"  robot ({s.x:+.2f}, {s.y:+.2f}) m {np.degrees(s.theta):+.0f}°")
+        if robot is not None:
+            text.append(f"  robot ({robot.x:+.2f}, {robot.y:+.2f}) m {np.degrees(robot.theta):+.0f}°")
         self._live.update(text, refresh=True)
 
-    def close(self) -> None:
-        self._live.stop()
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Stop drawing; a thread stuck in a blocked write is left behind (a daemon), not waited for."""
+        self._closing = True
+        self._wake.set()
+        self._thread.join(timeout_s)

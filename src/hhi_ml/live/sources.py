@@ -7,48 +7,94 @@ when to look again (``next_due``). ``idle(now)`` is called when nothing has come
 
 from __future__ import annotations
 
-import json
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from hhi_ml.errors import HhiError
-from hhi_ml.live.batch import CHANNELS, FAULT, HEALTHY, WARNING, Batch, channel_map, place
-from hhi_ml.live.net import Clock, Receiver, udp_bound
+from hhi_ml.live.arrival import ArrivalRate, measure
+from hhi_ml.live.batch import CHANNELS, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
+from hhi_ml.live.net import Clock, Receiver, json_object, udp_bound
 from hhi_ml.live.rdt import classify_status
+from hhi_ml.live.sequence import SourceTime, StreamTracker, stamp_step
 
 _STATUS_NAMES = {"healthy": HEALTHY, "warning": WARNING, "fault": FAULT}
+SEQ_LIMIT = 2**62  # a larger "seq" is not a sample counter (and its steps would overflow int64 columns)
+
+
+class UdpSample(NamedTuple):
+    t: float
+    seq: int | None
+    status: int  # HEALTHY, WARNING or FAULT
+    values: list  # CHANNELS order, NaN where absent
 
 
 def _number(value) -> float:
-    try:
-        return math.nan if value is None else float(value)
-    except (TypeError, ValueError):
+    """A channel's value: a JSON number (or numeric string) as float, else NaN (a fault if read)."""
+    if value is None or isinstance(value, bool):
         return math.nan
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond float (10**400)
+        return math.nan
+
+
+def _integer(value) -> int | None:
+    """``seq``: an integer (or an integral float) within ±SEQ_LIMIT, else None."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, float):
+        value = int(value) if math.isfinite(value) and value.is_integer() else None
+    return value if isinstance(value, int) and -SEQ_LIMIT <= value <= SEQ_LIMIT else None
+
+
+def _status(value) -> int:
+    if isinstance(value, str):
+        return _STATUS_NAMES.get(value, FAULT)
+    word = _number(value)
+    return _STATUS_NAMES[classify_status(int(word) if math.isfinite(word) else -1)]
+
+
+def parse_sample(data: bytes) -> UdpSample | str:
+    """One datagram → its sample, or (a string) why it is not one. Never raises: whatever the
+    network brings is counted as ``malformed`` at worst."""
+    msg = json_object(data)
+    if isinstance(msg, str):
+        return msg
+    t = _number(msg.get("t"))
+    if not math.isfinite(t):
+        return "no finite number \"t\""
+    seq = msg.get("seq")
+    if seq is not None and (seq := _integer(seq)) is None:
+        return "\"seq\" is not an integer within ±2**62"
+    return UdpSample(t, seq, _status(msg.get("status", 0)), [_number(msg.get(c)) for c in CHANNELS])
 
 
 class UdpJsonSource:
     """One JSON object per datagram: ``{"t": s, "Fx": N, …, "Tz": N·m}``, optionally ``"seq"``
     (an increasing integer) and ``"status"`` (0 / an RDT status word / "healthy|warning|fault").
-    Absent channels are NaN (a fault if the decoder reads them); an object without ``t`` or a
-    datagram that is not JSON is dropped and counted as ``malformed``."""
+    Absent channels are NaN (a fault if the decoder reads them); a datagram that is not such an
+    object (:func:`parse_sample`) is dropped and counted as ``malformed``. Order, loss and
+    restarts: by ``seq`` if sent, else by ``t`` (:class:`~hhi_ml.live.sequence.StreamTracker`)."""
 
     kind = "udp"
 
-    def __init__(self, address: tuple[str, int], rate_hz: float, clock: Clock):
+    def __init__(self, address: tuple[str, int], rate_hz: float, clock: Clock, *, rate_tolerance: float = 0.05):
         if not rate_hz > 0:
             raise HhiError(f"source.rate_hz={rate_hz}: expected the sender's sample rate in Hz (> 0)")
         self.address, self.rate_hz = address, float(rate_hz)
         self._rx = Receiver(udp_bound(address, "source.address"), clock)
         self.address = self._rx.sock.getsockname()[:2]  # the port chosen, if 0 was asked for
-        self.counts = {"received": 0, "malformed": 0, "duplicates": 0, "reordered": 0, "lost": 0,
-                       "warnings": 0, "faults": 0}
-        self._last_seq: int | None = None
-        self._last_t: float | None = None
-        self._t0: float | None = None
-        self._index = -1
+        self.counts = {"received": 0, "malformed": 0, "warnings": 0, "faults": 0}
+        self.last_malformed = ""
+        self.tracker = StreamTracker(self.rate_hz)
+        self.events = self.tracker.events  # restarts and the rate measured, drained by the loop
+        self.arrival = ArrivalRate(self.rate_hz, rate_tolerance, events=self.events)
+        self._last: UdpSample | None = None
+        self._time = SourceTime(self.rate_hz)
 
     def start(self) -> None:
         pass
@@ -59,48 +105,41 @@ class UdpJsonSource:
     def idle(self, now: float) -> None:
         pass
 
-    def _order(self, seq, t: float) -> int:
-        """Samples since the last accepted one (0 = drop), from ``seq`` if sent, else from ``t``."""
-        if self._last_t is None:
-            return 1
-        if seq is not None and self._last_seq is not None:
-            step = int(seq) - self._last_seq
-        elif t > self._last_t:
-            step = max(1, int(round((t - self._last_t) * self.rate_hz)))
-        else:
-            step = 0 if t == self._last_t else -1
-        if step < 1:
-            self.counts["duplicates" if step == 0 else "reordered"] += 1
-            return 0
-        self.counts["lost"] += step - 1
-        return step
+    def _step(self, sample: UdpSample) -> int:
+        """Samples from the last one used to this one, by seq if both have one, else by t."""
+        last = self._last
+        if sample.seq is not None and last.seq is not None:
+            return sample.seq - last.seq
+        return stamp_step(sample.t, last.t, self.rate_hz)
+
+    def _describe(self, sample: UdpSample) -> str:
+        last = self._last
+        if sample.seq is not None and last.seq is not None:
+            return f"seq {last.seq} → {sample.seq}"
+        return f"t {last.t:.6g} → {sample.t:.6g} s"
 
     def read(self, limit: int = 512) -> Batch:
         rows, values = [], []
         for data, _peer, t_recv in self._rx.read(limit):
             self.counts["received"] += 1
-            try:
-                msg = json.loads(data)
-                t = float(msg["t"])
-                seq = msg.get("seq")
-                seq = None if seq is None else int(seq)
-            except (ValueError, TypeError, KeyError, AttributeError):
+            sample = parse_sample(data)
+            if isinstance(sample, str):
                 self.counts["malformed"] += 1
+                self.last_malformed = sample
                 continue
-            step = self._order(seq, t)
+            if self._last is None:  # ordered by a counter only if the sender sends one
+                self.tracker.counted = sample.seq is not None
+            step = self.tracker.accept(self._step(sample) if self._last else 1, t_recv,
+                                       lambda: self._describe(sample))
             if not step:
                 continue
-            self._last_t, self._last_seq = t, seq
-            self._index += step
-            if self._t0 is None:
-                self._t0 = t
-            status = msg.get("status", 0)
-            kind = _STATUS_NAMES.get(status, FAULT) if isinstance(status, str) else \
-                _STATUS_NAMES[classify_status(int(_number(status)) if math.isfinite(_number(status)) else -1)]
-            if kind != HEALTHY:
-                self.counts["warnings" if kind == WARNING else "faults"] += 1
-            rows.append((self._index if seq is None else seq, t - self._t0, t_recv, kind, step - 1))
-            values.append([_number(msg.get(c)) for c in CHANNELS])
+            self._last = sample
+            measure(self.arrival, t_recv, step)
+            if sample.status != HEALTHY:
+                self.counts["warnings" if sample.status == WARNING else "faults"] += 1
+            rows.append((self.tracker.index if sample.seq is None else sample.seq, self._time(sample.t, step == RESTART),
+                         t_recv, sample.status, RESTART if step == RESTART else step - 1))
+            values.append(sample.values)
         return Batch.of(rows, np.asarray(values, dtype=np.float64)) if rows else Batch.empty()
 
     def close(self) -> None:
@@ -108,7 +147,10 @@ class UdpJsonSource:
 
     @property
     def stats(self) -> dict:
-        return dict(self.counts)
+        out = {**self.tracker.counts, **self.counts, **self.arrival.stats}
+        if self.last_malformed:
+            out["last_malformed"] = self.last_malformed
+        return out
 
 
 class ReplaySource:
@@ -127,6 +169,7 @@ class ReplaySource:
                                        for c in CHANNELS])
         self.time = frame["time"].to_numpy(np.float64) - float(frame["time"].iloc[0])
         self.counts = {"received": 0, "replayed_of": len(frame)}
+        self.events: list = []  # a replay never restarts: nothing for the loop to drain
         self._next = 0
         self._t0 = None
 
@@ -191,19 +234,25 @@ class LslSource:
     kind = "lsl"
     poll_s = 0.001  # pull_chunk does not block: look again after this long
 
-    def __init__(self, inlet, labels: list[str], channels, rate_hz: float, name: str = "lsl"):
+    def __init__(self, inlet, labels: list[str], channels, rate_hz: float, name: str = "lsl", *,
+                 rate_tolerance: float = 0.05):
         spec = labels if labels and all(label.lstrip("+-") in CHANNELS for label in labels) else list(channels)
         self.inlet = inlet
         self.targets, self.signs = channel_map(spec, "source.channels")
         self.rate_hz = float(rate_hz or 0)
         if not self.rate_hz > 0:
             raise HhiError(f"source=lsl: the stream {name!r} has an irregular rate; set source.rate_hz")
-        self.counts = {"received": 0, "reordered": 0}
-        self._index, self._last_t, self._t0 = -1, -math.inf, None
+        self.counts = {"malformed": 0}  # a sample without a finite stamp
+        self.tracker = StreamTracker(self.rate_hz, counted=False)  # by its stamps: LSL has no counter
+        self.events = self.tracker.events
+        # no kernel stamps here: the time pull_chunk returned, which a chunked outlet makes coarser
+        self.arrival = ArrivalRate(self.rate_hz, rate_tolerance, how="receive times", events=self.events)
+        self._last_t: float | None = None
+        self._time = SourceTime(self.rate_hz)
 
     @classmethod
     def find(cls, name: str | None, stream_type: str | None, channels, resolve_timeout_s: float,
-             rate_hz=None) -> "LslSource":
+             rate_hz=None, rate_tolerance: float = 0.05) -> "LslSource":
         problem = lsl_available()
         if problem:
             raise HhiError(f"source=lsl: the Lab Streaming Layer library does not load here ({problem}); "
@@ -221,7 +270,8 @@ class LslSource:
         if not labels and len(list(channels)) != found[0].channel_count():
             raise HhiError(f"source.channels={list(channels)}: the stream {found[0].name()!r} has "
                            f"{found[0].channel_count()} channels")
-        return cls(inlet, labels, channels, rate_hz or found[0].nominal_srate(), found[0].name())
+        return cls(inlet, labels, channels, rate_hz or found[0].nominal_srate(), found[0].name(),
+                   rate_tolerance=rate_tolerance)
 
     @staticmethod
     def _labels(info) -> list[str]:
@@ -245,27 +295,31 @@ class LslSource:
         if not stamps:
             return Batch.empty()
         now = time.monotonic()
-        values = np.asarray(chunk, dtype=np.float64)
-        stamps = np.asarray(stamps, dtype=np.float64)
-        keep = np.ones(len(stamps), bool)
-        for j, t in enumerate(stamps):  # a clock-synced stream is ordered; drop what is not
-            keep[j] = t > self._last_t
-            self._last_t = max(self._last_t, t)
-        self.counts["reordered"] += int((~keep).sum())
-        values, stamps = values[keep], stamps[keep]
-        n = len(stamps)
-        self.counts["received"] += n
-        if self._t0 is None and n:
-            self._t0 = stamps[0]
-        seq = self._index + 1 + np.arange(n)
-        self._index += n
-        return Batch(place(values, self.targets, self.signs), seq.astype(np.int64), stamps - (self._t0 or 0.0),
-                     np.full(n, now), np.zeros(n, np.int8), np.zeros(n, np.int64))
+        keep, rows = [], []
+        for j, t in enumerate(stamps):  # a clock-synced stream is ordered; what is not is late or a new stream
+            t = float(t)
+            if not math.isfinite(t):
+                self.counts["malformed"] += 1
+                continue
+            last = self._last_t
+            step = self.tracker.accept(1 if last is None else stamp_step(t, last, self.rate_hz), now,
+                                       lambda: f"stamp {last:.6g} → {t:.6g} s")
+            if not step:
+                continue
+            self._last_t = t
+            measure(self.arrival, now, step)
+            keep.append(j)
+            rows.append((self.tracker.index, self._time(t, step == RESTART), now, HEALTHY,
+                         RESTART if step == RESTART else step - 1))
+        if not rows:
+            return Batch.empty()
+        values = np.asarray(chunk, dtype=np.float64)[keep]
+        return Batch.of(rows, place(values, self.targets, self.signs))
 
     def close(self) -> None:
         self.inlet.close_stream()
 
     @property
     def stats(self) -> dict:
-        return dict(self.counts)
+        return {**self.tracker.counts, **self.counts, **self.arrival.stats}
 

@@ -13,6 +13,7 @@ envelope, which limits whatever the mix asks for), and then the old one is dropp
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass
 from typing import Callable
 
@@ -74,7 +75,7 @@ class DecoderSlot:
         self.active = active
         self.ramp_steps = max(1, int(ramp_steps))
         self.incoming: Loaded | None = None
-        self.events: list[tuple[str, str]] = []
+        self.events: deque[tuple[str, str]] = deque(maxlen=1000)  # drained by the loop; bounded if not
         self._alpha = 0.0
         self._ring = np.zeros((keep, len(CHANNELS)))
         self._count = 0  # decoder-rate samples pushed since the last reset

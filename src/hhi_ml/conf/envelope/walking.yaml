@@ -27,3 +27,6 @@ guard:
   output_z_limit: 4.0          # a decoded |v| or |ω| this many SDs beyond the training twists → limited (faster
                                # than it learnt: another participant's decoder asking for several m/s)
   clear_ms: 500                # in distribution this long → run again
+  stop_after_s: 2.0            # out of distribution this long without a break of clear_ms → stop, latched as a
+                               # control-port stop: {"cmd": "resume"} releases it (slowed to limited_fraction
+                               # meanwhile). A decoder that long unlike its training wants a person to look
