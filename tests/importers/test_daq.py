@@ -38,7 +38,6 @@ def test_comma_log_without_time_column(tmp_path):
 @pytest.mark.parametrize("text, expected", [
     (LOG.replace("\t", ";"), r"line 4: .*expected 7 tab- or comma-separated numbers"),
     (LOG.replace("512.012\t0.1", "512.012\tnan?"), r"line 5: 'nan\?' is not a number"),
-    (LOG.replace("512.012", "512.001"), r"line 5: time 512.001 s repeats 512.001 s; expected strictly increasing"),
     (LOG.replace("512.020", "511.000"), r"line 7: time 511 s goes back from 512.012 s"),
     (LOG.replace("512.012\t0.1\t0.2", "512.012\t0.1"), r"line 5: 6 columns; expected 7 like line 4"),
     (LOG + "# a late comment\n", r"line 8: a '#' comment after the data began"),

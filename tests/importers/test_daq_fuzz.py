@@ -32,7 +32,7 @@ def test_damaged_daq_logs(text):
         assert log.volts.shape[1] == 6 and len(log.volts) == len(log.lines) > 0
         assert np.isfinite(log.volts).all()
         if log.time is not None:
-            assert log.time[0] == 0.0 and np.all(np.diff(log.time) > 0)
+            assert log.time[0] == 0.0 and np.all(np.diff(log.time) >= 0)  # a coarse clock's repeats are read
 
 
 def _cal_text() -> str:

@@ -61,7 +61,8 @@ def test_a_bad_file_writes_nothing_and_leaves_the_dataset_untouched(labelled_fra
     assert code == 2
     assert err.count("\n") == 1 and f"{path}: line 41: " in err and "fields, expected 13" in err
     assert tree_bytes(ds) == before
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".ds")) == []
+    # no staging left beside it; the dataset's lock file (hhi_ml.dataset.io.dataset_lock) stays, as flock files do
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".ds")) == [".ds.lock"]
 
 
 def test_command_line_errors_are_one_line(tmp_path):

@@ -91,7 +91,7 @@ def test_marker_error_threshold_counts_frames_as_occluded(tmp_path):
     (lambda t: t.replace(",Type,", ",Kind,"), r"no 'Type' header row"),
     (lambda t: t.replace("Length Units,Meters", "Length Units,Inches"), r"line 1: Length Units 'Inches'"),
     (lambda t: t.replace("Rotation Type,Quaternion", "Rotation Type,Rodrigues"), r"Rotation Type 'Rodrigues'"),
-    (lambda t: t.replace("2,0.020000,", "2,0.005000,"), r"line 10: frame 2, Time 0.005 s after 0.01 s"),
+    (lambda t: t.replace("2,0.020000,", "2,0.005000,"), r"line 10: Time 0.005 s goes back from 0.01 s"),
     (lambda t: t.replace("1,0.010000,0.000000,0.382683", "1,0.010000,0.000000,abc"),
      r"line 9: handle Rotation Y is 'abc'; expected a number or an empty cell"),
     (lambda t: t.replace("Frame,Time (Seconds)", "Fram,Time"), r"no 'Frame,Time \(Seconds\),…' header row"),

@@ -31,7 +31,7 @@ def test_damaged_motive_exports(text):
             return
         body = take.bodies["handle"]
         assert len(take.time) == len(body.position) == len(body.orientation) > 0
-        assert np.all(np.diff(take.time) > 0)
+        assert np.all(np.diff(take.time) >= 0)  # a coarse clock's repeats are read
         good = np.isfinite(body.orientation).all(axis=1)
         np.testing.assert_allclose(np.linalg.norm(body.orientation[good], axis=1), 1.0)
 

@@ -79,9 +79,9 @@ def test_receive_times_and_backwards_stamps(tmp_path):
     stamps[50] = stamps[10]  # the bag keeps receive order: message 11 repeats message 10's stamp
     write_bag(tmp_path / "late", wrench_ns=stamps, wrench=np.zeros((tw.size, 6)), pose_ns=stamps,
               position=np.zeros((tw.size, 3)), quaternion=np.tile([0, 0, 0, 1.0], (tw.size, 1)))
-    with pytest.raises(HhiError, match=rf"late: topic '{WRENCH_TOPIC}' message 11: header stamp 1566000000.100000 s "
-                                       r"repeats .*; expected increasing stamps \(importer.time=receive"):
-        READER.read(tmp_path / "late", {})
+    # a repeated stamp is a coarse clock's, read (stamps going back: tests/importers/test_repeated_stamps.py)
+    [late] = READER.read(tmp_path / "late", {})
+    assert late.wrench_time[11] == late.wrench_time[10] and len(late.wrench_time) == tw.size
     with pytest.raises(HhiError, match="importer.time='sometimes': expected header or receive"):
         READER.read(tmp_path / "late", {"time": "sometimes"})
 

@@ -20,19 +20,51 @@ def test_fit_clock_recovers_the_device_rate_through_host_jitter():
 
 def test_fit_clock_names_the_line_of_a_broken_record():
     stamps = np.arange(1000) / 100.0
-    stamps[600:] += 0.5  # samples dropped: the record jumps
-    with pytest.raises(HhiError, match=r"log: line \d+: time stamp .* off the device's uniform clock"):
+    stamps[600:603] += 0.5  # three stamps far out of place, the record carrying on after them: not a gap
+    with pytest.raises(HhiError, match=r"log: line 603: time stamp .* off the device's uniform clock"):
         fit_clock(stamps, "log", lines=np.arange(1000) + 3)
 
 
-def test_check_stamps_refuses_repeated_and_backwards_stamps():
-    t = np.arange(10) / 10.0
-    t[4] = t[3]
-    with pytest.raises(HhiError, match=r"f: line 5: time 0.3 s repeats 0.3 s"):
-        check_stamps(t, "f", lines=np.arange(10) + 1)
+def test_a_jump_of_whole_periods_is_dropped_samples_not_a_broken_record():
+    stamps = np.arange(1000) / 100.0
+    stamps[600:] += 0.5  # 50 samples dropped: the record jumps and carries on 0.5 s later
+    clock = fit_clock(stamps, "log", lines=np.arange(1000) + 3)
+    assert clock.gaps == ((600, 50, 603),) and clock.n == 1050
+    assert clock.times[clock.index] == pytest.approx(stamps, abs=1e-9)
+    gaps = clock.describe()["gaps"]
+    assert gaps == {"count": 1, "missing_samples": 50, "longest_samples": 50,
+                    "at": [{"at_s": 6.0, "samples": 50, "line": 603}]}
+    filled = clock.expand(np.arange(1000.0))
+    assert np.isnan(filled[600:650]).all() and filled[650] == 600.0
+
+
+def test_a_clock_jump_longer_than_the_record_is_refused():
+    stamps = np.arange(100) / 100.0
+    stamps[50:] += 3600.0  # the host clock reset by an hour: not 360000 dropped samples
+    with pytest.raises(HhiError, match=r"log: sample 50: time jumps 3600.01 s, more than the whole record"):
+        fit_clock(stamps, "log")
+
+
+def test_check_stamps_accepts_a_coarse_clocks_repeats_and_refuses_going_back():
+    t = np.floor(np.arange(100) / 1000.0 * 64) / 64  # a 1 kHz DAQ on a 64 Hz clock: each stamp ~16 times
+    check_stamps(t, "f")
+    with pytest.raises(HhiError, match=r"f: line 2: time 0 s repeats 0 s; expected times strictly increasing"):
+        check_stamps(t, "f", lines=np.arange(100) + 1, strict=True)
     t = np.arange(10) / 10.0
     t[6] = 0.2
-    with pytest.raises(HhiError, match=r"sample 6: time 0.2 s goes backwards from 0.5 s"):
+    with pytest.raises(HhiError, match=r"sample 6: time 0.2 s goes back from 0.5 s; expected times never going back"):
+        check_stamps(t, "f")
+    t[6] = np.nan
+    with pytest.raises(HhiError, match=r"f: line 7: time stamp missing"):
+        check_stamps(t, "f", lines=np.arange(10) + 1)
+
+
+def test_going_back_within_a_coarse_clocks_tick_is_its_reading_not_a_fault():
+    t = np.floor(np.arange(200) / 1000.0 * 64) / 64
+    t[50] -= 0.5 / 64  # half a tick back: the order within a tick is the sample index's
+    check_stamps(t, "f")
+    t[50] -= 1.0 / 64  # one and a half ticks back
+    with pytest.raises(HhiError, match=r"sample 50: time .* goes back from"):
         check_stamps(t, "f")
 
 

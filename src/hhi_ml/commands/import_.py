@@ -13,7 +13,6 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from hhi_ml.commands.label import labelling_options
 from hhi_ml.config import to_primitive
 from hhi_ml.errors import HhiError
 from hhi_ml.importers import get_reader
@@ -21,6 +20,7 @@ from hhi_ml.importers.assemble import assemble
 from hhi_ml.importers.options import pipeline_options
 from hhi_ml.importers.report import REPORT_MD
 from hhi_ml.importers.store import file_hashes, write_import
+from hhi_ml.robot.labelling import labelling_options
 
 
 def _required(cfg: DictConfig, key: str, what: str) -> str:

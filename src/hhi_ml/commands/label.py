@@ -1,4 +1,9 @@
-"""``hhi-ml label``: add robot velocity labels to a canonical dataset, in place and atomically."""
+"""``hhi-ml label``: add robot velocity labels to a canonical dataset, in place and atomically.
+
+A trial the labeller cannot label (a path that never moves faster than v_min, too short, not
+finite) is voided with its cause in ``dataset.json`` (``participants.<id>.void_trials``) and the
+others are labelled; only a dataset with no labellable trial at all is an error.
+"""
 
 from __future__ import annotations
 
@@ -9,55 +14,44 @@ import numpy as np
 from omegaconf import DictConfig
 
 from hhi_ml.config import to_primitive
-from hhi_ml.dataset.io import read_manifest, read_participant, resolve_participants, update_dataset
+from hhi_ml.dataset.io import dataset_lock, read_manifest, read_participant, resolve_participants, update_dataset
 from hhi_ml.dataset.schema import BASE, LABELS
 from hhi_ml.errors import HhiError
-from hhi_ml.robot import DiffDriveRobot, Gains
-from hhi_ml.robot.labelling import label_frame
-
-
-def labelling_options(robot_cfg: DictConfig) -> dict:
-    """label_trial() keyword arguments from a ``conf/robot`` config."""
-    r = robot_cfg
-    try:
-        return {
-            "robot": DiffDriveRobot(track=float(r.track), wheel_radius=float(r.wheel_radius),
-                                    wheel_speed_max=float(r.wheel_speed_max),
-                                    wheel_accel_max=None if r.wheel_accel_max is None else float(r.wheel_accel_max)),
-            "gains": Gains(**{k: float(v) for k, v in r.gains.items()}),
-            "controller": str(r.controller),
-            "smoothing_s": float(r.smoothing_s),
-            "window": (float(r.window.lo), float(r.window.hi)),
-            "window_by": str(r.window.by),
-        }
-    except (TypeError, ValueError) as exc:
-        raise HhiError(f"robot config: {exc}") from None
+from hhi_ml.robot.labelling import label_participant, labelling_options  # labelling_options: also imported from here
 
 
 def run(cfg: DictConfig) -> Path:
     directory = Path(cfg.dataset.dir)
+    options = labelling_options(cfg.robot)
+    read_manifest(directory)  # a wrong dataset.dir is named before any lock file is made beside it
+    # read-modify-write of dataset.json: an import into this dataset meanwhile would be lost
+    with dataset_lock(directory):
+        return _label(cfg, directory, options)
+
+
+def _label(cfg: DictConfig, directory: Path, options: dict) -> Path:
     manifest = read_manifest(directory)
     participants = resolve_participants(manifest, cfg.dataset.participants, f"dataset.participants in {directory}")
-    options = labelling_options(cfg.robot)
     started = time.perf_counter()
-    labelled = {}
+    labelled, voided = {}, {}
     for pid in participants:
-        frame = read_participant(directory, pid, manifest=manifest)
+        frame = read_participant(directory, pid, manifest=manifest, include_void=True)  # a void trial is retried
         try:
-            labelled[pid], mse = label_frame(frame, **options)
+            labelled[pid], mse, void = label_participant(frame, **options)
         except HhiError as exc:
             raise HhiError(f"{directory / (pid + '.parquet')}: {exc}") from None
-        values = np.array(list(mse.values()))
-        manifest.participants[pid]["tracking_mse_m2"] = mse
-        manifest.participants[pid]["window_samples"] = int(labelled[pid]["window"].sum())
-        if not labelled[pid]["window"].any():  # a short (e.g. imported) recording: say so, not "nan±nan"
-            print(f"{pid}: {len(mse)} trials, the learning window is empty (no trial reaches robot.window.lo="
-                  f"{cfg.robot.window.lo} m along the walking axis); train on it with data.window=false")
-            continue
-        v, w = labelled[pid].loc[labelled[pid]["window"], "v"], labelled[pid].loc[labelled[pid]["window"], "omega"]
-        print(f"{pid}: {len(mse)} trials, window {int(labelled[pid]['window'].sum())} samples, "
-              f"v {v.mean():.2f}±{v.std():.2f} m/s, ω {w.mean():.2f}±{w.std():.2f} rad/s, "
-              f"tracking MSE median {np.median(values):.2e} m²")
+        meta = manifest.participants[pid]
+        meta["tracking_mse_m2"] = mse
+        meta["window_samples"] = int(labelled[pid]["window"].sum())
+        meta.pop("void_trials", None)
+        if void:
+            meta["void_trials"] = {key: f"labelling: {cause}" for key, cause in void.items()}
+            voided.update({f"{pid} block {k.replace('-', ' trial ')}": cause for k, cause in void.items()})
+        print(_summary(pid, labelled[pid], mse, void, cfg))
+    if not any(manifest.participants[p].get("tracking_mse_m2") for p in participants):
+        first = "; ".join(f"{where}: {cause}" for where, cause in list(voided.items())[:3])
+        raise HhiError(f"{directory}: no trial can be labelled ({len(voided)} void: {first}"
+                       f"{'; …' if len(voided) > 3 else ''}); nothing written")
     unlabelled = [p for p in manifest.participants if p not in labelled]
     if unlabelled and not manifest.labelled:
         raise HhiError(f"dataset.participants: labelling only {', '.join(participants)} would leave "
@@ -65,5 +59,22 @@ def run(cfg: DictConfig) -> Path:
     manifest.labelled = True
     manifest.labelling = to_primitive(cfg.robot)
     update_dataset(directory, manifest, labelled, required=BASE + LABELS)
-    print(f"labelled {len(labelled)} participants in {time.perf_counter() - started:.1f} s → {directory}")
+    print(f"labelled {len(labelled)} participants in {time.perf_counter() - started:.1f} s → {directory}"
+          + (f"; {len(voided)} trials void (listed in dataset.json, left out of training)" if voided else ""))
     return directory
+
+
+def _summary(pid: str, frame, mse: dict, void: dict, cfg: DictConfig) -> str:
+    """One line per participant: its trials, the void ones with their cause, the window's labels."""
+    void_text = "".join(f"; block {k.replace('-', ' trial ')} void: {cause}" for k, cause in void.items())
+    trials = f"{pid}: {len(mse)} trials labelled"
+    if not mse:
+        return f"{trials}, every trial void{void_text}"
+    window = frame["window"].to_numpy()
+    if not window.any():  # a short (e.g. imported) recording: say so, not "nan±nan"
+        return (f"{trials}, the learning window is empty (no trial reaches robot.window.lo={cfg.robot.window.lo} m "
+                f"along the walking axis); train on it with data.window=false{void_text}")
+    v, w = frame.loc[window, "v"], frame.loc[window, "omega"]
+    return (f"{trials}, window {int(window.sum())} samples, v {v.mean():.2f}±{v.std():.2f} m/s, "
+            f"ω {w.mean():.2f}±{w.std():.2f} rad/s, tracking MSE median {np.median(list(mse.values())):.2e} m²"
+            f"{void_text}")

@@ -3,7 +3,13 @@
 Every problem a reader finds is raised as one :class:`~hhi_ml.errors.HhiError` line naming the
 file, the column and (where there is one) the row, with what was expected. Writers put each file
 under a temporary name beside its target and rename it into place only once everything is
-written, so a failed run leaves the previous dataset as it was.
+written, so a failed run leaves the previous dataset as it was. A command that reads, changes
+and writes ``dataset.json`` (an import, ``hhi-ml label``) does so under :func:`dataset_lock`, so
+two of them at once cannot lose one's update.
+
+A trial listed in ``participants.<id>.void_trials`` (``"<block>-<trial>": cause``, e.g. one the
+labeller could not label) keeps its rows in the file, but readers skip it: training, studies and
+playback never see it; only ``include_void=True`` (the labeller, to try it again) does.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import json
 import os
 import shutil
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -24,8 +31,11 @@ from hhi_ml.dataset import schema
 from hhi_ml.dataset.validate import RATE_TOLERANCE, validate_frame  # noqa: F401  (part of this module's API)
 from hhi_ml.errors import HhiError
 from hhi_ml.io_utils import atomic_path
+from hhi_ml.locks import StoreLock
 
 MANIFEST = "dataset.json"
+#: How long a command waits for another's import or labelling of the same dataset to finish.
+LOCK_TIMEOUT_S = 600.0
 
 
 @dataclass
@@ -111,14 +121,44 @@ def participant_path(directory: str | os.PathLike, participant: str) -> Path:
     return Path(directory) / f"{participant}.parquet"
 
 
+def void_trials(manifest: DatasetManifest, participant: str, where: Path | str = MANIFEST) -> dict[tuple[int, int], str]:
+    """(block, trial) → cause of each trial the manifest voids for ``participant``."""
+    listed = manifest.participants.get(participant, {}).get("void_trials") or {}
+    if not isinstance(listed, Mapping):
+        raise HhiError(f"{where}: participants.{participant}.void_trials is {listed!r}; "
+                       "expected a mapping '<block>-<trial>' → cause")
+    out = {}
+    for key, cause in listed.items():
+        try:
+            block, trial = (int(k) for k in str(key).split("-"))
+        except ValueError:
+            raise HhiError(f"{where}: participants.{participant}.void_trials: key {key!r}; "
+                           "expected '<block>-<trial>' → cause") from None
+        out[block, trial] = str(cause)
+    return out
+
+
+def void_rows(frame: pd.DataFrame, manifest: DatasetManifest, participant: str) -> np.ndarray:
+    """A boolean mask of ``frame``'s rows that belong to a void trial."""
+    mask = np.zeros(len(frame), dtype=bool)
+    block, trial = frame["block"].to_numpy(), frame["trial"].to_numpy()
+    for b, t in void_trials(manifest, participant):  # a few trials: a comparison each (NaN matches none)
+        mask |= (block == b) & (trial == t)
+    return mask
+
+
 def read_participant(
     directory: str | os.PathLike,
     participant: str,
     *,
     labelled: bool = False,
     manifest: DatasetManifest | None = None,
+    include_void: bool = False,
 ) -> pd.DataFrame:
-    """One participant's samples, validated against the schema (and the labels if asked)."""
+    """One participant's samples, validated against the schema (and the labels if asked).
+
+    Void trials (:func:`void_trials`) are left out unless ``include_void``.
+    """
     manifest = manifest or read_manifest(directory)
     resolve_participants(manifest, [participant], str(Path(directory) / MANIFEST))
     path = participant_path(directory, participant)
@@ -131,6 +171,13 @@ def read_participant(
     required = participant_columns(manifest, participant, labelled, Path(directory) / MANIFEST)
     if labelled and not manifest.labelled:
         raise HhiError(f"{Path(directory) / MANIFEST}: dataset is not labelled (run `hhi-ml label dataset.dir={directory}`)")
+    void = void_rows(frame, manifest, participant) if "block" in frame and "trial" in frame else None
+    if void is not None and void.any() and not include_void:
+        if void.all():
+            causes = "; ".join(f"block {b} trial {t}: {c}" for (b, t), c in void_trials(manifest, participant).items())
+            raise HhiError(f"{path}: every trial of {participant} is void in {MANIFEST} ({causes}); "
+                           "expected at least one usable trial")
+        frame = frame.loc[~void].reset_index(drop=True)
     validate_frame(frame, path, required, participant, manifest.sample_rate_hz)
     return frame
 
@@ -143,6 +190,53 @@ def participant_columns(manifest: DatasetManifest, participant: str, labelled: b
         return schema.required_columns(lacking, labelled)
     except (TypeError, ValueError) as exc:
         raise HhiError(f"{where}: participants.{participant}.channels_missing: {exc}") from None
+
+
+def _validate_written(frame: pd.DataFrame, where: Path | str, required: Iterable[str], manifest: DatasetManifest,
+                      participant: str) -> None:
+    """Check a frame about to be written: every row's recording; the labels of the trials not void."""
+    required = list(required)
+    void = void_rows(frame, manifest, participant)
+    if not void.any():
+        validate_frame(frame, where, required, participant, manifest.sample_rate_hz)
+        return
+    validate_frame(frame, where, [c for c in required if c not in schema.LABELS], participant, manifest.sample_rate_hz)
+    if not void.all():
+        validate_frame(frame.loc[~void], where, required, participant, manifest.sample_rate_hz)
+
+
+def dataset_lock_path(directory: str | os.PathLike) -> Path:
+    """The lock file of a dataset: beside its folder, so it also guards a dataset not yet created."""
+    directory = Path(directory).resolve()
+    return directory.with_name(f".{directory.name}.lock")
+
+
+class _DatasetLock(StoreLock):
+    """hhi_ml.locks' flock (released by the kernel if its holder dies), on a dataset's lock file."""
+
+    def __init__(self, directory: str | os.PathLike):
+        directory = Path(directory).resolve()
+        super().__init__(str(directory), "dataset", directory.parent)
+        self.path = dataset_lock_path(directory)
+
+
+@contextmanager
+def dataset_lock(directory: str | os.PathLike, timeout_s: float | None = None, poll_s: float = 0.1):
+    """Hold the dataset's exclusive lock for a read-modify-write of its manifest (and files).
+
+    Another import or labelling of the same dataset waits (up to ``timeout_s``, default
+    :data:`LOCK_TIMEOUT_S`) instead of overwriting what this one writes; past it, the waiting
+    command stops with a one-line error. Not re-entrant: a holder must not take it again.
+    """
+    timeout_s = LOCK_TIMEOUT_S if timeout_s is None else timeout_s
+    lock = _DatasetLock(directory)
+    if not lock.acquire(timeout_s, poll_s):
+        raise HhiError(f"{directory}: another import or labelling is writing this dataset ({lock.owner()}, "
+                       f"lock {lock.path}); waited {timeout_s:g} s — run again when it has finished")
+    try:
+        yield lock
+    finally:
+        lock.release()
 
 
 def _write_json_atomic(path: Path, data: Mapping[str, Any]) -> None:
@@ -190,8 +284,8 @@ def write_dataset(
     staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", suffix=".tmp", dir=directory.parent))
     try:
         for participant, frame in frames.items():
-            validate_frame(frame, f"{participant} (being written)", participant_columns(manifest, participant),
-                           participant, manifest.sample_rate_hz)
+            _validate_written(frame, f"{participant} (being written)", participant_columns(manifest, participant),
+                              manifest, participant)
             frame.to_parquet(participant_path(staging, participant), index=False)
         for name, text in (extras or {}).items():
             (staging / name).write_text(text)
@@ -232,8 +326,8 @@ def update_dataset(
         for participant, frame in frames.items():
             target = participant_path(directory, participant)
             lacking = set(manifest.participants.get(participant, {}).get("channels_missing", ()))
-            validate_frame(frame, f"{target} (being written)", [c for c in required if c not in lacking],
-                           participant, manifest.sample_rate_hz)
+            _validate_written(frame, f"{target} (being written)", [c for c in required if c not in lacking],
+                              manifest, participant)
             staged.append((_stage_parquet(frame, target), target))
         for name, text in (extras or {}).items():
             with atomic_path(directory / (name + ".staged")) as tmp:

@@ -3,8 +3,10 @@
 The log, as the study's LabVIEW program wrote it: ``#``-commented header lines, then one sample
 per line, tab- or comma-separated — a host time stamp (s) and six channel voltages, or just the
 six voltages when the log has no time column (then ``rate_hz`` gives the DAQ rate). The stamps
-are the Windows host's, not the DAQ buffer's: non-uniform, but they must increase (the
-pipeline fits the DAQ's uniform clock through them). Time is made relative to the first sample.
+are the Windows host's, not the DAQ buffer's: non-uniform, and on a coarse host clock
+repeated (a 64 Hz clock gives ~16 samples of a 1 kHz DAQ one stamp), but they must not go
+back (the pipeline fits the DAQ's uniform clock through them and finds dropped samples by
+them). Time is made relative to the first sample.
 
 Volts become N and N·m through an ATI calibration, either
 
@@ -27,6 +29,8 @@ import numpy as np
 
 from hhi_ml.errors import HhiError
 from hhi_ml.importers.base import WRENCH_CHANNELS
+from hhi_ml.importers.text import split_unit, unit_factor
+from hhi_ml.importers.timebase import check_stamps
 
 FORCE_UNITS = {"n": 1.0, "lbf": 4.4482216152605, "kgf": 9.80665, "klbf": 4448.2216152605, "kn": 1000.0, "g": 0.00980665}
 TORQUE_UNITS = {"n-m": 1.0, "n-mm": 1e-3, "nm": 1.0, "nmm": 1e-3, "lbf-in": 0.112984829027617,
@@ -66,15 +70,11 @@ def read_daq_log(path: Path, channels: int = 6) -> DaqLog:
     if not np.all(np.isfinite(data)):
         row = int(np.flatnonzero(~np.all(np.isfinite(data), axis=1))[0])
         raise HhiError(f"{path}: line {lines[row]}: NaN or inf; expected finite numbers")
+    data = data * column_scales(path, header, width, channels)  # the header's units ("Time (ms)") → s, V
     time = None
     if width == channels + 1:
         time = data[:, 0]
-        step = np.diff(time)
-        if np.any(step <= 0):
-            row = int(np.flatnonzero(step <= 0)[0]) + 1
-            what = "repeats" if step[row - 1] == 0 else "goes back from"
-            raise HhiError(f"{path}: line {lines[row]}: time {time[row]:.6g} s {what} "
-                           f"{time[row - 1]:.6g} s; expected strictly increasing time stamps")
+        check_stamps(time, str(path), lines)  # a coarse host clock repeats stamps: accepted, the clock fit times them
         time = time - time[0]
         data = data[:, 1:]
     return DaqLog(path=path, time=time, volts=data, header=header, first_line=first, lines=lines)
@@ -247,13 +247,55 @@ def volts_to_wrench(volts: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return volts @ matrix.T
 
 
-def header_rate(header: list[str]) -> float | None:
-    """A sample rate stated in the log's header ('# Sample rate: 100 Hz'), if any."""
+# A header line states the sample rate when it names it: "sample rate", "sampling rate",
+# "sample(ing) frequency", "scan rate", "DAQ rate", "fs", or a bare "rate" labelled with a
+# frequency unit ("Rate (Hz): 1000"). Any other "rate" ("Baud rate: 115200") is not the DAQ's.
+RATE_LINE = re.compile(
+    r"(?:\b(?:sampl(?:e|ing)\s*(?:rate|frequency|freq)|scan\s*rate|daq\s*rate|fs)\b"
+    r"(?:\s*[\(\[](?P<label_unit>[^()\[\]]*)[\)\]])?"
+    r"|\brate\s*[\(\[](?P<rate_unit>\s*k?(?:hz|s/s)\s*)[\)\]])"
+    r"\s*[:=]?\s*(?P<value>[0-9]+(?:\.[0-9]*)?(?:e[+-]?[0-9]+)?)?\s*(?P<unit>[a-z/]+)?", re.IGNORECASE)
+RATE_UNITS = {"hz": 1.0, "khz": 1e3, "s/s": 1.0, "ks/s": 1e3, "sps": 1.0, "ksps": 1e3, "samples/s": 1.0}
+
+
+def header_rate(header: list[str], where: str = "DAQ log") -> float | None:
+    """The sample rate (Hz) the log's header states ('# Sample rate: 1 kHz'), or None.
+
+    Only a line naming the sample rate counts (see RATE_LINE); a value without a unit is in Hz.
+    A unit other than Hz, kHz, S/s or kS/s, or two such lines that disagree, is an HhiError.
+    """
+    found = None
     for line in header:
-        match = re.search(r"(?:sample\s*rate|rate|fs)\s*[:=]?\s*([0-9.]+)\s*(?:hz|s/s)?", line, re.IGNORECASE)
-        if match:
-            try:
-                return float(match.group(1))
-            except ValueError:
-                return None
-    return None
+        match = RATE_LINE.search(line)
+        if match is None or match.group("value") is None:
+            continue
+        unit = match.group("unit") or match.group("label_unit") or match.group("rate_unit") or "Hz"
+        factor = RATE_UNITS.get(re.sub(r"\s+", "", unit).lower())
+        if factor is None:
+            raise HhiError(f"{where}: header line {line.strip()!r}: sample rate unit {unit.strip()!r} not known; "
+                           "expected Hz, kHz, S/s or kS/s")
+        rate = float(match.group("value")) * factor
+        if found is not None and abs(rate - found) > 1e-9 * found:
+            raise HhiError(f"{where}: the header states two sample rates, {found:g} and {rate:g} Hz; "
+                           "expected one (or give importer.daq_rate_hz=<Hz>)")
+        found = rate
+    return found if found is None or found > 0 else None
+
+
+def column_scales(path: Path, header: list[str], width: int, channels: int = 6) -> np.ndarray:
+    """Factors to s and V of the log's columns, from the header line naming them ('# Time (ms)\tai0 (mV)…').
+
+    The names line is the last comment line that splits (at tabs, else commas) into as many
+    cells as the data has columns; without one every column is taken as s and V.
+    """
+    scales = np.ones(width)
+    for line in reversed(header):
+        sep = "\t" if "\t" in line else "," if "," in line else None
+        cells = [c.strip() for c in line.split(sep)] if sep else []
+        if len(cells) != width:
+            continue
+        for j, cell in enumerate(cells):
+            quantity = "time" if width == channels + 1 and j == 0 else "voltage"
+            scales[j] = unit_factor(split_unit(cell)[1], quantity, f"{path}: header column {cell!r}")
+        break
+    return scales

@@ -12,6 +12,10 @@ Each trial is then rotated about its start so it walks along +X: the angle is th
 the principal axis of the positions within ``fit_m`` of the start (oriented start → there), and
 the start is moved to the origin. Limit: a path that turns within ``fit_m`` gets the mean
 direction of that stretch, not the exact initial tangent.
+
+A second pose stream (the follower's trunk on its own topic) is read at the handle's pose times
+by :func:`resample_pose`: positions linearly, orientations by slerp on the short arc, gaps
+longer than the pipeline's ``gaps.max_gap_s`` left NaN.
 """
 
 from __future__ import annotations
@@ -106,3 +110,54 @@ def heading_offset(xy: np.ndarray, heading: np.ndarray, rate_hz: float, min_spee
         return float("nan")
     direction = np.arctan2(velocity[moving, 1], velocity[moving, 0])
     return circular_mean(wrap(direction - np.asarray(heading)[moving]))
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rotations a fraction ``u`` of the way from ``q0`` to ``q1`` (unit quaternions x y z w, (n, 4)).
+
+    Along the short arc: q and −q are one rotation, so ``q1`` is flipped where it points away
+    from ``q0`` — component-wise interpolation across such a flip passes near the zero
+    quaternion and turns the body the long way round.
+    """
+    q0 = q0 / np.linalg.norm(q0, axis=1, keepdims=True)
+    q1 = q1 / np.linalg.norm(q1, axis=1, keepdims=True)
+    dot = np.sum(q0 * q1, axis=1)
+    q1 = np.where(dot[:, None] < 0, -q1, q1)
+    dot = np.clip(np.abs(dot), -1.0, 1.0)
+    theta = np.arccos(dot)[:, None]
+    u = np.asarray(u, dtype=float).reshape(-1, 1)
+    close = theta[:, 0] < 1e-6  # nearly one rotation: the chord is the arc (and sin θ would vanish)
+    sin = np.where(close[:, None], 1.0, np.sin(theta))
+    out = np.where(close[:, None], (1 - u) * q0 + u * q1,
+                   (np.sin((1 - u) * theta) * q0 + np.sin(u * theta) * q1) / sin)
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def resample_pose(t_from: np.ndarray, rows: np.ndarray, t_to: np.ndarray, max_gap: float) -> np.ndarray:
+    """A pose stream (n, 7: x y z, quaternion x y z w; NaN rows where lost) read at the times ``t_to``.
+
+    Between the recorded neighbours of each time, the position is interpolated linearly and the
+    orientation by :func:`slerp`. A time whose neighbours are more than ``max_gap`` apart (a
+    dropout longer than the pipeline would fill), or outside the record, is NaN: the pipeline
+    then fills, splits or voids it as it does the handle's gaps, instead of a made-up turn.
+    """
+    t_from, t_to = np.asarray(t_from, dtype=float), np.asarray(t_to, dtype=float)
+    rows = np.asarray(rows, dtype=float)
+    good = np.isfinite(rows).all(axis=1) & (np.linalg.norm(np.nan_to_num(rows[:, 3:]), axis=1) > 0)
+    out = np.full((t_to.size, 7), np.nan)
+    t, r = t_from[good], rows[good]
+    if t.size == 0:
+        return out
+    after = np.searchsorted(t, t_to, side="left")
+    exact = (after < t.size) & (t[np.minimum(after, t.size - 1)] == t_to)
+    out[exact] = r[after[exact]]
+    inside = ~exact & (after > 0) & (after < t.size)
+    hi = after[inside]
+    lo = hi - 1
+    span = t[hi] - t[lo]
+    near = span <= max_gap
+    lo, hi, idx = lo[near], hi[near], np.flatnonzero(inside)[near]
+    u = (t_to[idx] - t[lo]) / (t[hi] - t[lo])
+    out[idx, :3] = r[lo, :3] + u[:, None] * (r[hi, :3] - r[lo, :3])
+    out[idx, 3:] = slerp(r[lo, 3:], r[hi, 3:], u)
+    return out

@@ -32,6 +32,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from hhi_ml.errors import HhiError
+from hhi_ml.importers.text import split_unit, unit_factor
+from hhi_ml.importers.timebase import check_stamps
 
 LENGTH_UNITS = {"meters": 1.0, "meter": 1.0, "m": 1.0, "centimeters": 0.01, "centimeter": 0.01, "cm": 0.01,
                 "millimeters": 0.001, "millimeter": 0.001, "mm": 0.001}
@@ -106,6 +108,7 @@ def read_motive_csv(path: Path, names: list[str | None], max_marker_error_m: flo
     axes = _cells(lines[frame_row], sep)
     if len(axes) < 2 or not axes[1].startswith("Time"):
         raise HhiError(f"{path}: line {frame_row + 1}: expected 'Frame,Time (Seconds),…'")
+    time_scale = unit_factor(split_unit(axes[1])[1], "time", f"{path}: line {frame_row + 1} column {axes[1]!r}")
     width = max(len(axes), len(fields), len(rows["Type"]), len(rows["Name"]))
     pad = lambda cells: cells + [""] * (width - len(cells))  # noqa: E731 -- Motive drops trailing empties
     types, labels, fields, axes = pad(rows["Type"]), pad(rows["Name"]), pad(fields), pad(axes)
@@ -151,17 +154,14 @@ def read_motive_csv(path: Path, names: list[str | None], max_marker_error_m: flo
     frames, times, numbers, values = rows
     if not frames:
         raise HhiError(f"{path}: no frames after the header (line {frame_row + 1}); expected one line per frame")
-    time = np.asarray(times, dtype=float)
+    time = np.asarray(times, dtype=float) * time_scale
     for name, data in values.items():
         bad = np.isinf(np.asarray(data, dtype=float)).any(axis=1)
         if bad.any():
             raise HhiError(f"{path}: line {numbers[int(np.flatnonzero(bad)[0])]}: {name} has an infinite value; "
                            "expected a number or an empty cell (occluded)")
-    step = np.diff(time)
-    if np.any(step <= 0):
-        i = int(np.flatnonzero(step <= 0)[0]) + 1
-        raise HhiError(f"{path}: line {numbers[i]}: frame {frames[i]}, Time {time[i]:.6g} s after {time[i - 1]:.6g} s; "
-                       "expected strictly increasing Time (Seconds)")
+    # a repeated Time is accepted as a coarse clock's (the pipeline's clock fit times it); going back is not
+    check_stamps(time, str(path), np.asarray(numbers), name="Time")
     rate = _number(info.get("Export Frame Rate") or info.get("Capture Frame Rate"))
     bodies = {name: _track(name, np.asarray(values[name], dtype=float), rotation_type, unit, max_marker_error_m)
               for name in wanted}

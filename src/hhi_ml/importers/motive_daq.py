@@ -90,7 +90,7 @@ def read_block(folder: Path, number: int, motive_path: Path, daq_path: Path, ses
                            None if max_err_mm is None else float(max_err_mm) / 1000.0)
     log = read_daq_log(daq_path)
     wrench = volts_to_wrench(log.volts, matrix)
-    rate = options_get(options, "daq_rate_hz") or header_rate(log.header)
+    rate = options_get(options, "daq_rate_hz") or header_rate(log.header, str(daq_path))
     if log.time is None and rate is None:
         raise HhiError(f"{daq_path}: no time column and no sample rate; expected a time column, a "
                        "'# Sample rate: <Hz>' header line, or importer.daq_rate_hz=<Hz>")

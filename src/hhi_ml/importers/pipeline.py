@@ -1,6 +1,8 @@
 """One block through the import pipeline: RawBlock in, canonical trials and a report out.
 
-1. both streams on the dataset-rate grid (device clocks fitted, anti-aliased when decimating);
+1. both streams on the dataset-rate grid (device clocks fitted, anti-aliased when decimating;
+   samples dropped from a stamped stream — found by stamp — are NaN rows, which step 5's gap
+   rules fill, split or void like occlusions, and the block's ``clock`` report lists them);
 2. bias from the unloaded start/end stretches (or given, or none);
 3. trials cut from motion (or given, or the whole record), walks back to the start dropped;
 4. force aligned to motion by the bumps (or a given lag), read onto the motion grid;
@@ -24,9 +26,11 @@ from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
 from hhi_ml.importers.bias import BiasEstimate, estimate_bias
 from hhi_ml.importers.frames import body_heading, circular_mean, heading_offset, initial_direction, to_floor
 from hhi_ml.importers.options import PipelineOptions
-from hhi_ml.importers.timebase import UniformSignal, fit_clock, grid, unwrap_nan
+from hhi_ml.importers.timebase import UniformSignal, bridge_nan, fit_clock, grid, unwrap_nan
 from hhi_ml.importers.trial import Segment, finish_trial
 from hhi_ml.importers.trials import Walk, detect_walks, floor_speed, screen_walks
+
+VOID_MARKED = "marked void by the recording (file name or session.yaml)"
 
 
 def _check_raw(raw: RawBlock, where: str) -> None:
@@ -145,8 +149,8 @@ def process_block(raw: RawBlock, opts: PipelineOptions, participant: str) -> tup
     angles = []
     for seg in segments:
         if seg.trial in raw.void_trials:
-            report["trials"].append({"trial": seg.trial, "status": "void", "cause": "marked void by the recording "
-                                     "(file name or session.yaml)", "start_s": round(seg.start_s, 3)})
+            report["trials"].append({"trial": seg.trial, "status": "void", "cause": VOID_MARKED,
+                                     "start_s": round(seg.start_s, 3)})
             continue
         if not walking_frame and raw.angle_deg is None and opts.rotation.per == "block":
             angles.append(initial_direction(seg.xy, opts.rotation.fit_m)[0])
@@ -155,7 +159,8 @@ def process_block(raw: RawBlock, opts: PipelineOptions, participant: str) -> tup
         block_angle = np.radians(float(raw.angle_deg))
     elif angles:
         block_angle = circular_mean(np.array(angles))
-    numbers = iter(range(max((s.trial for s in segments), default=0) + 1, 10 ** 6))  # parts of split trials
+    given = [t for t, _, _ in raw.trial_rows or []]  # a trial voided before it became a segment keeps its number
+    numbers = iter(range(max([s.trial for s in segments] + given, default=0) + 1, 10 ** 6))  # parts of split trials
     for seg in segments:
         if seg.trial in raw.void_trials:
             continue
@@ -181,7 +186,14 @@ def _pre_cut(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) -> 
     segments = []
     for trial, a, b in raw.trial_rows:
         lines = None if raw.pose_lines is None else raw.pose_lines[a:b]
-        clock = fit_clock(raw.pose_time[a:b], f"{where} trial {trial}", lines=lines, max_jitter_s=opts.clock.max_jitter_s)
+        try:  # a gap inside a trial is found here (and filled, split or voided later); a broken clock voids it
+            clock = fit_clock(raw.pose_time[a:b], f"{where} trial {trial}", lines=lines,
+                              max_jitter_s=opts.clock.max_jitter_s)
+        except HhiError as exc:
+            cause = VOID_MARKED if trial in raw.void_trials else str(exc)
+            report["trials"].append({"trial": int(trial), "status": "void", "cause": cause,
+                                     "start_s": round(float(raw.pose_time[a]), 3)})
+            continue
         t = grid(clock.t0, clock.end, rate)
         values = UniformSignal.prepare(clock, table[a:b], rate, opts.antialias.cutoff, opts.antialias.order).at(t)
         labels = {c: values[:, 9 + j] for j, c in enumerate(label_cols)}
@@ -224,7 +236,8 @@ def _continuous(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) 
         "pose": f"{pclock.rate_hz:.6g} Hz → {rate:g} Hz",
         "wrench": f"{wclock.rate_hz:.6g} Hz → {rate:g} Hz" + (f", low-pass {wsig.filtered_hz:g} Hz" if wsig.filtered_hz else ""),
     }
-    bias = _bias(raw, opts, wrench_w, tw[0])
+    # dropped force samples are NaN on the grid; the quiet stretches are judged across them
+    bias = _bias(raw, opts, bridge_nan(wrench_w), tw[0])
     report["bias"] = bias.describe()
     xy, yaw = pose[:, :2], pose[:, 3]
     walks = _walks(raw, opts, tp, xy, report)

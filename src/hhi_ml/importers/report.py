@@ -14,6 +14,30 @@ def _fmt(value, digits: int = 3) -> str:
     return str(value)
 
 
+def clock_gaps(gaps: dict) -> str:
+    """'2 gaps in the stamps (83 samples missing, longest 80): 80 at 12.3 s (line 12345), …'."""
+    where = ", ".join(f"{g['samples']} at {g['at_s']:g} s" + (f" (line {g['line']})" if "line" in g else "")
+                      for g in gaps["at"])
+    more = ", …" if gaps["count"] > len(gaps["at"]) else ""
+    return (f"{gaps['count']} gap{'s' * (gaps['count'] != 1)} in the stamps ({gaps['missing_samples']} samples "
+            f"missing, longest {gaps['longest_samples']}): {where}{more}")
+
+
+def _trial_clock_gaps(t: dict) -> str | None:
+    gaps = t.get("clock", {}).get("gaps")  # a trial with its own clock (the thesis files)
+    return clock_gaps(gaps) if gaps else None
+
+
+def _long_gaps(t: dict) -> str | None:
+    """The long gaps of a trial and what was done: it was split there, or voided for them."""
+    if not t.get("long_gaps"):
+        return None
+    listed = ", ".join(f"{g['samples']} samples at {g['at_s']:g} s" for g in t["long_gaps"])
+    if t.get("part"):
+        return f"part {t['part']} of the trial split at gaps longer than gaps.max_gap_s ({listed})"
+    return f"gaps longer than gaps.max_gap_s: {listed}"
+
+
 def _block_lines(blk: dict) -> list[str]:
     lines = [f"### Block {blk['block']} — {blk['status']}", "", f"Files: {', '.join(blk['source']) or '–'}  "]
     if blk.get("cause"):
@@ -22,7 +46,9 @@ def _block_lines(blk: dict) -> list[str]:
     if clock:
         for name, c in clock.items():
             lines.append(f"{name} clock: {c['rate_hz']:.6g} Hz, {c['samples']} samples, host jitter "
-                         f"{c['jitter_rms_ms']:.3g} ms rms (max {c['jitter_max_ms']:.3g} ms)  ")
+                         f"{c['jitter_rms_ms']:.3g} ms rms (max {c['jitter_max_ms']:.3g} ms)"
+                         + (f", stamps on a {c['tick_ms']:.4g} ms tick" if c.get("tick_ms") else "")
+                         + (f"; {clock_gaps(c['gaps'])}" if c.get("gaps") else "") + "  ")
     for name, text in blk.get("resampled", {}).items():
         lines.append(f"{name}: {text}  ")
     bias = blk.get("bias")
@@ -48,6 +74,8 @@ def _block_lines(blk: dict) -> list[str]:
         for t in blk["trials"]:
             gaps = ", ".join(f"{g['samples']}@{g['at_s']:g}s" for g in t.get("gaps_filled", [])) or "–"
             remarks = "; ".join(filter(None, [t.get("cause"), *t.get("flags", []), t.get("heading"),
+                                              _trial_clock_gaps(t),
+                                              _long_gaps(t),
                                               f"split from trial {t['split_from']}" if "split_from" in t else None,
                                               f"trimmed {t['trimmed_rows'][0]}+{t['trimmed_rows'][1]} rows"
                                               if t.get("trimmed_rows") else None])) or "–"

@@ -10,7 +10,8 @@ bag's receive times instead), both topics on one clock, from the earliest messag
 gives the lag between the streams (``clock: shared``), unless their stamps come from different
 hosts (``clock: separate``; then set ``pipeline.align.method=xcorr`` to find it from the
 alignment bumps). The world is z-up (REP 103). A motion-capture driver publishes nothing for an occluded frame: the gaps in the
-pose stamps become NaN rows on the pose's own nominal rate.
+pose stamps become NaN rows on the pose's own nominal rate; the wrench's dropped messages are
+found the same way by the pipeline's clock fit. Stamps may repeat (a coarse clock) but not go back.
 
 ``input`` is a bag or a folder of bags, one block each: block numbers from ``block<N>`` in the
 names, else the name order; the folder's ``session.yaml`` applies as for ``motive_daq``.
@@ -26,8 +27,10 @@ import numpy as np
 
 from hhi_ml.errors import HhiError
 from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
+from hhi_ml.importers.frames import resample_pose
 from hhi_ml.importers.motive import block_from_name, options_get, participant_from_name
 from hhi_ml.importers.session import SESSION_FILE, Session, apply_session, load_session
+from hhi_ml.importers.timebase import check_stamps, nominal_period, sample_index
 
 WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/TransformStamped", "tf2_msgs/msg/TFMessage")
@@ -87,13 +90,10 @@ def _read_topic(reader, bag: Path, topic: str, types, option: str, frame: str | 
         raise HhiError(f"{bag}: topic {topic!r} has no messages{' for frame ' + repr(frame) if frame else ''}{extra}; "
                        "expected the block's recording")
     t = np.asarray(times, dtype=np.int64)  # ns
-    step = np.diff(t)
-    if np.any(step <= 0):
-        i = int(np.flatnonzero(step <= 0)[0]) + 1
-        what = "repeats" if step[i - 1] == 0 else "goes back from"
-        raise HhiError(f"{bag}: topic {topic!r} message {i}: {'header stamp' if use_header else 'receive time'} "
-                       f"{t[i] * 1e-9:.6f} s {what} {t[i - 1] * 1e-9:.6f} s; expected increasing stamps"
-                       + (" (importer.time=receive uses the bag's receive times)" if use_header else ""))
+    # a repeated stamp (a driver on a coarse clock) is accepted: the pipeline's clock fit times it
+    check_stamps(t * 1e-9, f"{bag}: topic {topic!r}", np.arange(t.size), name="header stamp" if use_header
+                 else "receive time", item="message",
+                 hint=" (importer.time=receive uses the bag's receive times)" if use_header else "")
     return t, np.asarray(rows, dtype=float)
 
 
@@ -121,23 +121,22 @@ def _values(msg, msgtype: str) -> list[float]:
 
 
 def fill_dropped(time: np.ndarray, rows: np.ndarray, gap_factor: float = 1.5) -> tuple[np.ndarray, np.ndarray, float]:
-    """NaN rows where messages are missing, on the stream's nominal period; (time, rows, rate_hz)."""
+    """NaN rows where messages are missing, on the stream's nominal period; (time, rows, rate_hz).
+
+    Gaps are found by :func:`~hhi_ml.importers.timebase.sample_index` (a step longer than
+    ``gap_factor`` periods beyond the stamps' own jitter); a missing message's time lies
+    between its neighbours'.
+    """
     if len(time) < 3:
         return time, rows, float("nan")
-    period = float(np.median(np.diff(time)))
-    step = np.diff(time)
-    missing = np.maximum(np.rint(step / period).astype(int) - 1, 0) * (step > gap_factor * period)
-    if not missing.any():
-        return time, rows, 1.0 / period
-    out_t, out_r = [time[:1]], [rows[:1]]
-    for i in range(1, len(time)):
-        k = missing[i - 1]
-        if k:
-            out_t.append(time[i - 1] + period * np.arange(1, k + 1))
-            out_r.append(np.full((k, rows.shape[1]), np.nan))
-        out_t.append(time[i:i + 1])
-        out_r.append(rows[i:i + 1])
-    return np.concatenate(out_t), np.concatenate(out_r), 1.0 / period
+    index = sample_index(time, gap_factor)
+    rate = 1.0 / nominal_period(time, index)
+    if index[-1] == len(time) - 1:
+        return time, rows, rate
+    every = np.arange(index[-1] + 1)
+    out = np.full((every.size, rows.shape[1]), np.nan)
+    out[index] = rows
+    return np.interp(every, index, time), out, rate
 
 
 def read_bag(bag: Path, number: int, session: Session, options: Mapping[str, Any]) -> RawBlock:
@@ -168,7 +167,9 @@ def read_bag(bag: Path, number: int, session: Session, options: Mapping[str, Any
         if follower_topic:
             ft, follower = _read_topic(reader, bag, str(follower_topic), POSE_TYPES, "follower_pose_topic",
                                        follower_frame, use_header)
-            follower = np.stack([np.interp(pt - pt[0], ft - pt[0], follower[:, j]) for j in range(7)], axis=1)
+            # on the handle's pose stamps: orientation by slerp, dropouts beyond the max gap left NaN
+            max_gap_ns = float(options_get(options, "follower_max_gap_s", 0.2)) * 1e9
+            follower = resample_pose(ft - pt[0], follower, pt - pt[0], max_gap_ns)
     finally:
         reader.close()
     origin = min(wt[0], pt[0])
@@ -176,7 +177,10 @@ def read_bag(bag: Path, number: int, session: Session, options: Mapping[str, Any
     both = pose if follower is None else np.hstack([pose, follower])
     pt, both, pose_rate = fill_dropped(pt, both)
     pose, follower = both[:, :7], (None if follower is None else both[:, 7:])
-    wrench_rate = 1.0 / float(np.median(np.diff(wt))) if len(wt) > 2 else None
+    # the wrench's dropped messages are found (and made NaN) by the pipeline's clock fit; counted here
+    w_index = sample_index(wt)
+    wrench_rate = 1.0 / nominal_period(wt, w_index) if len(wt) > 2 else None
+    w_dropped = int(w_index[-1] + 1 - len(wt))
     bs = session.block(number)
     dropped = int(np.isnan(pose[:, 0]).sum())
     block = RawBlock(
@@ -185,7 +189,8 @@ def read_bag(bag: Path, number: int, session: Session, options: Mapping[str, Any
         block=number, source=[str(bag)], wrench_time=wt, wrench=wrench, channels=WRENCH_CHANNELS,
         pose_time=pt, position=pose[:, :3], orientation=pose[:, 3:], up_axis="z",
         wrench_rate_hz=wrench_rate, pose_rate_hz=pose_rate if np.isfinite(pose_rate) else None,
-        notes=[f"block {number}: bag {bag.name}: {len(wt)} wrench messages on {wrench_topic} (≈{wrench_rate or 0:.1f} Hz), "
+        notes=[f"block {number}: bag {bag.name}: {len(wt)} wrench messages on {wrench_topic} (≈{wrench_rate or 0:.1f} Hz, "
+               f"{w_dropped} dropped), "
                f"{len(pt) - dropped} poses on {pose_topic}{' frame ' + str(frame) if frame else ''} "
                f"(≈{pose_rate:.1f} Hz, {dropped} dropped frames as NaN), {mode} stamps"],
     )

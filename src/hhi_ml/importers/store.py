@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from hhi_ml import __version__
-from hhi_ml.dataset.io import MANIFEST, DatasetManifest, read_manifest, update_dataset, write_dataset
+from hhi_ml.dataset.io import MANIFEST, DatasetManifest, dataset_lock, read_manifest, update_dataset, write_dataset
 from hhi_ml.dataset.schema import BASE, LABELS
 from hhi_ml.errors import HhiError
 from hhi_ml.importers.assemble import Assembly
@@ -50,8 +50,19 @@ def _existing_report(directory: Path) -> dict:
 
 def write_import(directory: str | Path, assembly: Assembly, *, fmt: str, provenance: dict, sample_rate_hz: float,
                  labelling: dict | None, overwrite: bool = False, started: str | None = None) -> tuple[Path, bool]:
-    """Write ``assembly`` into ``directory``; returns (directory, whether the dataset is new)."""
+    """Write ``assembly`` into ``directory``; returns (directory, whether the dataset is new).
+
+    The manifest is read, changed and written under the dataset's lock: an import of other
+    participants into the same dataset at the same time waits, then adds to what this one wrote.
+    """
     directory = Path(directory)
+    with dataset_lock(directory):
+        return _write_import(directory, assembly, fmt=fmt, provenance=provenance, sample_rate_hz=sample_rate_hz,
+                             labelling=labelling, overwrite=overwrite, started=started)
+
+
+def _write_import(directory: Path, assembly: Assembly, *, fmt: str, provenance: dict, sample_rate_hz: float,
+                  labelling: dict | None, overwrite: bool, started: str | None) -> tuple[Path, bool]:
     for pid, meta in assembly.meta.items():
         meta["provenance"] = provenance
     existing = (directory / MANIFEST).is_file() and not overwrite

@@ -4,12 +4,16 @@ The separator is taken from the header line (tab, comma or semicolon, else runs 
 whitespace); every data line must then have the header's number of fields. ``#`` lines are
 comments. Empty cells (and a literal ``nan``) are missing values — allowed only in the columns
 that may have gaps. A semicolon-separated file may use decimal commas (European Excel).
+
+A unit in brackets after a column's name (``time [ms]``, ``X (mm)``, ``Fx (lbf)``) is converted
+to the canonical SI unit of that column's quantity (:data:`UNITS`); a unit not known for it is
+refused naming the column, never read as if it were SI. No unit means the SI one.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -19,6 +23,31 @@ from hhi_ml.errors import HhiError
 
 SEPARATORS = {"\t": "tab", ",": "comma", ";": "semicolon"}
 
+# Units a header may give, per quantity: the name as written (lower case, without spaces, dots,
+# hyphens or multiplication signs: "N·mm", "N-mm" and "Nmm" are one unit) → factor to SI. The
+# first name of each is the one error messages list.
+UNITS: dict[str, dict[str, float]] = {
+    "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "sec": 1.0, "second": 1.0, "seconds": 1.0, "msec": 1e-3,
+             "millisecond": 1e-3, "milliseconds": 1e-3, "µs": 1e-6, "μs": 1e-6},
+    "length": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
+               "centimeters": 1e-2, "millimeters": 1e-3},
+    "force": {"n": 1.0, "lbf": 4.4482216152605, "newton": 1.0, "newtons": 1.0},
+    "torque": {"nm": 1.0, "nmm": 1e-3},
+    "angle": {"rad": 1.0, "deg": np.pi / 180, "radians": 1.0, "degrees": np.pi / 180, "°": np.pi / 180},
+    "speed": {"m/s": 1.0, "cm/s": 1e-2, "mm/s": 1e-3},
+    "angular rate": {"rad/s": 1.0, "deg/s": np.pi / 180, "°/s": np.pi / 180},
+    "voltage": {"v": 1.0, "mv": 1e-3},
+    "number": {"-": 1.0, "1": 1.0},  # quaternion components, block and trial numbers: no unit
+}
+#: What a message lists as expected, per quantity.
+SHOWN = {"time": "s, ms, us", "length": "m, cm, mm", "force": "N, lbf", "torque": "N·m, N·mm",
+         "angle": "rad, deg", "speed": "m/s, cm/s, mm/s", "angular rate": "rad/s, deg/s", "voltage": "V, mV",
+         "number": "no unit"}
+#: The quantity of each canonical column the readers map to (any other column is a number).
+QUANTITIES = {"time": "time", "dt": "time", "X": "length", "Y": "length", "x": "length", "y": "length",
+              "z": "length", "Fx": "force", "Fy": "force", "Fz": "force", "Tx": "torque", "Ty": "torque",
+              "Tz": "torque", "theta": "angle", "heading": "angle", "v": "speed", "omega": "angular rate"}
+
 
 @dataclass
 class Table:
@@ -27,16 +56,37 @@ class Table:
     lines: np.ndarray  # the file line (or sheet row) of each data row, 1-based
     header: list[str]  # the header as written
     ignored: list[str]  # header columns not used
+    converted: dict[str, str] = field(default_factory=dict)  # column → the unit it was converted from
 
     def __len__(self) -> int:
         return len(self.lines)
 
 
+def split_unit(name: object) -> tuple[str, str | None]:
+    """A header cell as (name, unit or None): "Fx (N)" → ("Fx", "N"), "time [ms]" → ("time", "ms")."""
+    text = str(name if name is not None else "").strip().strip('"').strip("'")
+    match = re.match(r"^(.*?)\s*[\(\[]([^()\[\]]*)[\)\]]\s*$", text)
+    return (match.group(1), match.group(2).strip()) if match else (text, None)
+
+
 def canonical(name: object) -> str:
     """A header cell reduced for matching: no quotes, units or spaces; lower case."""
-    text = str(name if name is not None else "").strip().strip('"').strip("'")
-    text = re.sub(r"\s*[\(\[].*?[\)\]]\s*$", "", text)  # "Fx (N)", "time [s]"
-    return re.sub(r"[\s_]+", "", text).lower()
+    return re.sub(r"[\s_]+", "", split_unit(name)[0]).lower()
+
+
+def unit_factor(unit: str | None, quantity: str, where: str) -> float:
+    """The factor from ``unit`` (as a header writes it) to the SI unit of ``quantity``; 1 for none.
+
+    A unit not known for the quantity is an HhiError: ``where`` names the column.
+    """
+    if unit is None or not unit.strip():
+        return 1.0
+    key = re.sub(r"[\s.·⋅*×-]+", "", unit).lower()
+    known = UNITS.get(quantity, UNITS["number"])
+    if key not in known:
+        raise HhiError(f"{where}: unit {unit} not known for a {quantity} column; expected "
+                       f"{SHOWN.get(quantity, SHOWN['number'])}")
+    return known[key]
 
 
 def read_text_lines(path: Path) -> list[str]:
@@ -90,6 +140,7 @@ def parse_rows(where: str, header_line: int, header: list, rows: list[tuple[int,
     if all(isinstance(c, (int, float)) or (isinstance(c, str) and _is_number(c)) for c in header if c not in (None, "")):
         raise HhiError(f"{where}: {what}: found numbers where the header row should be; expected a header ({expected})")
     mapped = [names.get(canonical(c)) for c in header]
+    scales, converted = _unit_scales(where, what, header, mapped)
     for j, name in enumerate(mapped):
         if name is not None and name in mapped[:j]:
             raise HhiError(f"{where}: {what}: column {name} appears twice in the header")
@@ -137,8 +188,23 @@ def parse_rows(where: str, header_line: int, header: list, rows: list[tuple[int,
             if not np.isfinite(values[i]):
                 raise HhiError(f"{where}: {unit} {k} column {name}: {text[:30]!r}; expected a finite number")
         columns[name] = values
+    for name, scale in scales.items():
+        columns[name] = columns[name] * scale
     ignored = [str(c) for c, m in zip(header, mapped) if m is None and c not in (None, "")]
-    return Table(where, columns, np.array([k for k, _ in rows]), [str(c) for c in header], ignored)
+    return Table(where, columns, np.array([k for k, _ in rows]), [str(c) for c in header], ignored, converted)
+
+
+def _unit_scales(where: str, what: str, header: list, mapped: list) -> tuple[dict[str, float], dict[str, str]]:
+    """Factors to SI of the used columns whose header gives a unit other than the SI one, and those units."""
+    scales, converted = {}, {}
+    for cell, name in zip(header, mapped):
+        unit = split_unit(cell)[1] if name is not None else None
+        if unit is None:
+            continue
+        factor = unit_factor(unit, QUANTITIES.get(name, "number"), f"{where}: {what} column {str(cell)!r}")
+        if factor != 1.0:
+            scales[name], converted[name] = factor, unit
+    return scales, converted
 
 
 def _fast_column(cells: list, decimal_comma: bool) -> np.ndarray | None:

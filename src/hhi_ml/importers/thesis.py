@@ -8,8 +8,14 @@ participant per file; the name gives what the columns do not: ``Part3_Block2_Tri
 named ``Block2`` (or ``2``) → block 2; ``_void`` anywhere in a name voids it (reported).
 
 Without a trial column, a new trial starts where time goes back by more than
-``restart_min_s`` or jumps forward by more than ``jump_s``; any other step that is not forward
-(a repeated or slightly backwards stamp) is an error naming the line. The files are already in
+``restart_min_s`` or (in a file of several trials) jumps forward by more than ``jump_s``; any
+other step that is not forward (a repeated or slightly backwards stamp) is an error naming the
+line. A jump forward inside a trial is a gap: the study cut its files to the 2.5–6 m window by
+X, so a path that leaves the window and comes back lacks the rows in between. The pipeline
+finds it by the time stamps and treats it as motion capture's occlusions — up to
+``pipeline.gaps.max_gap_s`` interpolated, a longer one splitting the trial (``gaps.long``,
+``split`` for this format) with a piece shorter than ``checks.min_samples`` void — each
+decision in the import report. The files are already in
 the study's walking frame (rotated so walking runs along X) and aligned, so the pipeline only
 puts each trial on the uniform grid; the handle heading, which the files do not carry, is the
 path's direction. ``v``, ``omega`` (and ``theta``, rad) become the imported labels.
@@ -27,6 +33,7 @@ import pandas as pd
 from hhi_ml.errors import HhiError
 from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
 from hhi_ml.importers.text import Table, parse_sheets, parse_text
+from hhi_ml.importers.timebase import check_stamps
 
 COLUMNS = ("time", "dt", "X", "Y", "v", "theta", "omega", *WRENCH_CHANNELS, "block", "trial")
 NAMES = {c.lower(): c for c in COLUMNS} | {"w": "omega", "t": "time"}
@@ -61,6 +68,8 @@ def _files(input: Path) -> list[Path]:
 def _trials(table: Table, info: dict, options: Mapping[str, Any]) -> list[tuple[int, np.ndarray]]:
     """(trial number, row indices) of one block's table."""
     time, lines = table.columns["time"], table.lines
+    restart, jump = float(options.get("restart_min_s", 0.5)), float(options.get("jump_s", 0.5))
+    hint = " within a trial"
     if "trial" in table.columns:
         ids = table.columns["trial"]
         if not np.all(ids == np.round(ids)):
@@ -75,15 +84,11 @@ def _trials(table: Table, info: dict, options: Mapping[str, Any]) -> list[tuple[
                            "expected each trial's rows together")
     else:
         step = np.diff(time)
-        restart, jump = float(options.get("restart_min_s", 0.5)), float(options.get("jump_s", 0.5))
-        cut = (step < -restart) | (step > jump)
-        bad = ~cut & (step <= 0)
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0]) + 1
-            what = "repeats" if step[k - 1] == 0 else "goes back from"
-            raise HhiError(f"{table.where}: line {lines[k]} column time: {time[k]:.6g} s {what} {time[k - 1]:.6g} s; "
-                           f"expected increasing time within a trial (a new trial where it goes back by more than "
-                           f"{restart:g} s or jumps by more than {jump:g} s)")
+        if info["trial"] is None:
+            cut = (step < -restart) | (step > jump)
+            hint += f" (a new trial where it goes back by more than {restart:g} s or jumps by more than {jump:g} s)"
+        else:  # one trial per file: a jump forward is a gap in it (the path left the window), only a restart cuts
+            cut = step < -restart
         edges = [0, *(np.flatnonzero(cut) + 1), len(time)]
         first = info["trial"] or 1
         runs = [(first + i, np.arange(a, b)) for i, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
@@ -91,12 +96,10 @@ def _trials(table: Table, info: dict, options: Mapping[str, Any]) -> list[tuple[
             raise HhiError(f"{table.where}: line {lines[edges[1]]}: time restarts in a one-trial file "
                            f"(trial {info['trial']} in its name)")
     for number, rows in runs:
-        t = time[rows]
-        bad = np.flatnonzero(np.diff(t) <= 0)
-        if bad.size:
-            k = rows[int(bad[0]) + 1]
-            raise HhiError(f"{table.where}: line {lines[k]} column time: {time[k]:.6g} s after {time[k - 1]:.6g} s; "
-                           "expected strictly increasing time within a trial")
+        # the study's processed time is its own uniform clock: a repeat is a duplicated row. A jump
+        # forward inside a trial is a gap (the path left the 2.5–6 m window and came back), which
+        # the pipeline's clock fit finds and its gap rules fill, split or void — never fatal here.
+        check_stamps(time[rows], table.where, lines[rows], strict=True, hint=hint)
         if len(rows) < 2:
             raise HhiError(f"{table.where}: line {lines[rows[0]]}: trial {number} has a single row; expected a trial "
                            "of at least 2 rows")

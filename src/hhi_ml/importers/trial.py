@@ -62,6 +62,9 @@ def finish_trial(seg: Segment, opts: PipelineOptions, participant: str, block: i
         missing |= ~np.isfinite(seg.heading)
     for values in seg.labels.values():
         missing |= ~np.isfinite(values)
+    if seg.follower is not None:  # the trunk's columns are written too: its dropouts are gaps like the handle's
+        fxy, fh = seg.follower
+        missing |= ~np.isfinite(fxy).all(axis=1) | (~np.isfinite(fh) if np.isfinite(fh).any() else False)
     max_gap = int(round(opts.gaps.max_gap_s * rate))
     plan = plan_gaps(missing, max_gap, opts.gaps.long)
     base = {"trial": seg.trial, "start_s": round(float(seg.t[0]), 3), "stop_s": round(float(seg.t[-1]), 3)}
@@ -79,6 +82,8 @@ def finish_trial(seg: Segment, opts: PipelineOptions, participant: str, block: i
         entry = {**base, "trial": number, "start_s": round(float(seg.t[a]), 3), "stop_s": round(float(seg.t[b - 1]), 3)}
         if part:
             entry["split_from"] = seg.trial
+        if len(plan.segments) > 1:  # each piece says it is one, so the split shows on the first as well
+            entry["part"] = f"{part + 1}/{len(plan.segments)}"
         if plan.trimmed != (0, 0) and part in (0, len(plan.segments) - 1):
             entry["trimmed_rows"] = list(plan.trimmed)
         filled = [{"at_s": round(float(seg.t[x]), 3), "samples": y - x} for x, y in plan.filled if a <= x < b]
@@ -121,7 +126,9 @@ def finish_trial(seg: Segment, opts: PipelineOptions, participant: str, block: i
         if derive_heading:
             heading = path_heading(X, Y, rate)
             entry["heading"] = "derived from the path (the file carries none)"
-        along = X - X[0]
+        # a walking-frame file (the study's) is in the frame whose origin is the start line, so a
+        # piece of a split trial is judged by how far along X it reaches, not from its own first sample
+        along = X if walking_frame else X - X[0]
         extent = float(np.max(along))
         lo, hi = opts.checks.window_m
         flags = []

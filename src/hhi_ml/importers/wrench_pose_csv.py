@@ -1,7 +1,8 @@
 """``format=wrench_pose_csv``: a wrench CSV and a pose CSV sampled together, no time column.
 
 The wrench file's header names any subset of ``Fx Fy Fz Tx Ty Tz``; the pose file's
-``x y z`` and a quaternion, either named (``qx qy qz qw``) or numbered ``q0 q1 q2 q3``. Row k
+``x y z`` and a quaternion, either named (``qx qy qz qw``) or numbered ``q0 q1 q2 q3``; a unit
+in brackets (``Fx (lbf)``, ``x [mm]``) is converted to N, N·m or m (``importers/text.py``). Row k
 of both files is the same instant, at ``rate_hz`` (the KTH handover recordings: 120 Hz), so
 the files must have the same number of rows and the lag between them is ``lag_s`` (0).
 
@@ -102,6 +103,10 @@ class WrenchPoseCsvReader:
             notes.append(f"the wrench file has no {', '.join(lacking)}: recorded as missing channels")
         if wt.ignored or pt.ignored:
             notes.append("columns not used: " + ", ".join(wt.ignored + pt.ignored))
+        for table, path in ((wt, wrench_path), (pt, pose_path)):
+            if table.converted:  # the header's units, so a report shows what "Fx (lbf)" became
+                notes.append(f"{path.name}: converted to SI: "
+                             + ", ".join(f"{c} from {u}" for c, u in table.converted.items()))
         wrench = np.full((len(wt), 6), np.nan)
         for c in channels:
             wrench[:, WRENCH_CHANNELS.index(c)] = wt.columns[c]

@@ -21,6 +21,7 @@ from hhi_ml.robot.controllers import Gains, get_controller, tracking_errors
 from hhi_ml.robot.reference import reference_from_path
 from hhi_ml.robot.unicycle import (
     DiffDriveRobot,
+    _is_positive,
     limit_wheel_accel,
     saturate_wheels,
     step,
@@ -126,6 +127,24 @@ def label_trial(
     return labels, float(np.mean(squared))
 
 
+def labelling_options(robot_cfg) -> dict:
+    """label_trial() keyword arguments from a ``conf/robot`` config (a DictConfig or an attribute mapping)."""
+    r = robot_cfg
+    try:
+        return {
+            "robot": DiffDriveRobot(track=float(r.track), wheel_radius=float(r.wheel_radius),
+                                    wheel_speed_max=float(r.wheel_speed_max),
+                                    wheel_accel_max=None if r.wheel_accel_max is None else float(r.wheel_accel_max)),
+            "gains": Gains(**{k: float(v) for k, v in r.gains.items()}),
+            "controller": str(r.controller),
+            "smoothing_s": float(r.smoothing_s),
+            "window": (float(r.window.lo), float(r.window.hi)),
+            "window_by": str(r.window.by),
+        }
+    except (TypeError, ValueError) as exc:
+        raise HhiError(f"robot config: {exc}") from None
+
+
 def _window(window) -> tuple[float, float]:
     try:
         lo, hi = (float(w) for w in window)
@@ -137,25 +156,58 @@ def _window(window) -> tuple[float, float]:
 
 
 def label_frame(frame, **options) -> tuple["pd.DataFrame", dict[str, float]]:
-    """Label every trial of one participant's canonical frame.
+    """Label every trial of one participant's canonical frame; a trial that cannot be labelled is an error.
 
     Returns a copy with the label columns added (replacing any from an earlier labelling) and
     each trial's tracking MSE keyed ``"<block>-<trial>"``. ``options`` go to :func:`label_trial`.
+    (``hhi-ml label`` uses :func:`label_participant`, which voids such a trial instead.)
+    """
+    out, mse, void = label_participant(frame, **options)
+    if void:
+        key, cause = next(iter(void.items()))
+        block, trial = key.split("-")
+        raise HhiError(f"block {block} trial {trial}: {cause}")
+    return out, mse
+
+
+def label_participant(frame, **options) -> tuple["pd.DataFrame", dict[str, float], dict[str, str]]:
+    """Label every trial of one participant's frame, voiding those that cannot be labelled.
+
+    Returns (the frame with label columns, tracking MSE per labelled trial, cause per void trial),
+    both keyed ``"<block>-<trial>"``. A void trial keeps its rows (the recording is not lost, and
+    a later labelling may succeed) with NaN labels and ``window`` false; the dataset's readers
+    skip it once the manifest lists it (``hhi_ml.dataset.io.void_trials``). A bad option is an
+    error, not a void: it is checked once, before any trial.
     """
     import pandas as pd
 
     from hhi_ml.dataset.schema import LABELS
 
+    check_options(**options)
     out = frame.drop(columns=[c for c in LABELS if c in frame]).reset_index(drop=True)
-    columns = {name: np.empty(len(out), dtype=bool if name == "window" else float) for name in LABELS}
-    mse = {}
+    columns = {name: np.zeros(len(out), dtype=bool) if name == "window" else np.full(len(out), np.nan)
+               for name in LABELS}
+    mse, void = {}, {}
     for (block, trial), rows in out.groupby(["block", "trial"], sort=False).indices.items():
+        key = f"{int(block)}-{int(trial)}"
         try:
             labels, trial_mse = label_trial(out["time"].to_numpy()[rows], out["X"].to_numpy()[rows],
                                             out["Y"].to_numpy()[rows], **options)
-        except HhiError as exc:
-            raise HhiError(f"block {block} trial {trial}: {exc}") from None
+        except HhiError as exc:  # this trial's path (too slow, too short, not finite): the others go on
+            void[key] = str(exc)
+            continue
         for name in LABELS:
             columns[name][rows] = labels[name]
-        mse[f"{int(block)}-{int(trial)}"] = float(trial_mse)
-    return pd.concat([out, pd.DataFrame(columns)], axis=1), mse
+        mse[key] = float(trial_mse)
+    return pd.concat([out, pd.DataFrame(columns)], axis=1), mse, void
+
+
+def check_options(*, window=(2.5, 6.0), window_by: str = "axis", smoothing_s: float = 0.15,
+                  controller: str = "kanayama", **_) -> None:
+    """The labelling options that do not depend on a trial, as :func:`label_trial` would refuse them."""
+    _window(window)
+    if window_by not in WINDOW_BY:
+        raise HhiError(f"window_by is {window_by!r}, expected one of {', '.join(WINDOW_BY)}")
+    if not _is_positive(smoothing_s):
+        raise HhiError(f"smoothing_s is {smoothing_s!r}, expected a positive number of seconds")
+    get_controller(controller)
