@@ -36,13 +36,23 @@ def test_open_loop_writes_every_trial_with_its_measures_and_logs_a_q3_run(store,
     result = playback(store, f"out={tmp_path}/open")
     assert result["mode"] == "open_loop" and result["backend"] == "kinematic"
     assert len(result["trials"]) == 4  # all of P01's trials, held-out ones first
+    labels_of = {(r["block"], r["trial"]): r for r in result["references"]["labels"]}
+    wheel_speed_max = compose("playback").robot.wheel_speed_max  # the robot's limit, from its config
     for row in result["trials"]:
         assert set(ROW_KEYS) <= set(row)
         assert row["completed"] is None and row["rms_force_n"] is None
-        assert -1 <= row["curvature_corr"] <= 1 and 0 <= row["heading_agreement"] <= 1
-        assert row["speed_dtw"] >= 0 and row["path_rmse_m"] >= 0 and 0 <= row["limited_fraction"] <= 1
-        assert 0 < row["peak_wheel_speed"] <= 100.0
+        # a ridge decoder (held-out R² ≈ 0.85) retraces the handle's turns (measured 0.95–0.98; chance ≈ 0)
+        assert row["curvature_corr"] > 0.9 and row["path_rmse_m"] < 2.5  # measured ≤ 1.75 m on ≈ 10 m walks
+        # … but not its speed as closely as the labels it learnt from (measured 0.04–0.06 against 0.006–0.008)
+        labels = labels_of[(row["block"], row["trial"])]
+        assert labels["speed_dtw"] < row["speed_dtw"] < 0.2
+        assert row["peak_wheel_speed"] <= wheel_speed_max * (1 + 1e-9)  # the shaper's limit holds
+        # the fraction of shaped samples is the union of the limits' fractions
+        parts = [row[k] for k in ("limited_wheel_speed", "limited_accel_v", "limited_accel_omega", "limited_jerk_v",
+                                  "limited_jerk_omega", "limited_invalid")]
+        assert max(parts) - 1e-9 <= row["limited_fraction"] <= min(1.0, sum(parts)) + 1e-9
     summary = result["summary"]
+    assert summary["heading_agreement"] > 0.7  # measured 0.83; a decoder turning at random agrees on half the turns
     assert summary["trials"] == 4 and "curvature_corr" in summary
     labels = summary["references"]["labels"]
     assert labels["curvature_corr"] > 0.9  # the labels' own twist retraces the handle path's turns
@@ -60,11 +70,14 @@ def test_closed_loop_has_the_references_and_the_other_cases(store, tmp_path):
     result = playback(store, f"out={tmp_path}/closed", "mode=closed_loop", "trials=1",
                       "closed_loop.new_leader=[P02]", f"closed_loop.decoders=[{run_id}]")
     (row,) = result["trials"]
-    assert isinstance(row["completed"], bool) and row["rms_force_n"] > 0
-    assert 0 <= row["progress"] <= 1 and set(ROW_KEYS) <= set(row)
+    assert set(ROW_KEYS) <= set(row)
     refs = result["summary"]["references"]
     assert refs["human"]["completed_fraction"] == 1.0  # the simulated human follows its own leader
     assert 5.0 < refs["human"]["rms_force_n"] < 30.0
+    # the decoder in the loop completes the trial as the human does, with more force on the handle than the
+    # human follower needs but within partnered stepping's published 10–30 N (measured 23.4 N against 10.4 N)
+    assert row["completed"] is True and row["progress"] == 1.0 and row["lost_at_s"] is None
+    assert refs["human"]["rms_force_n"] < row["rms_force_n"] < result["published"]["partnered_stepping_force_n"][1]
     assert "rms_force_n" in refs["admittance"] and result["admittance"]["damping"] > 0
     assert set(result["cases"]["new_leader"]) == {"P02"} and set(result["cases"]["decoders"]) == {run_id}
     assert result["published"]["partnered_stepping_force_n"] == [10.0, 30.0]

@@ -67,24 +67,29 @@ def test_the_participant_whose_data_changed_is_retrained_and_a_worse_challenger_
     assert summary.outcomes[-1].details["champion_score"] == pytest.approx(float(tags["champion_score"]), rel=1e-5)
 
 
+LOCKS = {"lock_dir": "unused: a SQLite store keeps its locks beside it", "timeout_s": 5.0}
+
+
 def test_a_better_challenger_is_promoted_and_production_can_be_moved_back(cohort, store, tmp_path):
     ds = take(cohort, tmp_path / "ds", ["P01"])
-    retrain(ds, store, "model=mean", "tracking.log_plots=false")
+    first, _ = retrain(ds, store, "model=mean", "tracking.log_plots=false")
+    assert first.lists()["kept"] == ["P01"]  # the mean is the floor, not above it; a person may still promote it
+    cl = _client(store)
+    registry.promote(cl, "P01", "1", by="carol", why="a champion to beat", **LOCKS)
     summary, _ = retrain(ds, store, *FAST, "retrain.force=[P01]")
     assert summary.lists()["promoted"] == ["P01"]
-    cl = _client(store)
     v2 = registry.production(cl, "decoder-P01")
     assert str(v2.version) == "2" and float(v2.tags["challenger_score"]) >= float(v2.tags["champion_score"])
     assert "champion v1" in v2.tags["why"]
 
-    version, previous = registry.rollback(cl, "P01", None, by="alice", why="wobbly on the robot")
+    version, previous = registry.rollback(cl, "P01", None, by="alice", why="wobbly on the robot", **LOCKS)
     assert (version, previous) == ("1", "2")
     v1 = registry.production(cl, "decoder-P01")
     assert (v1.tags["by"], v1.tags["why"], v1.tags["action"]) == ("alice", "wobbly on the robot", "rollback")
     assert cl.get_model_version("decoder-P01", "2").tags["rolled_back_by"] == "alice"
-    registry.promote(cl, "P01", "2", by="bob", why="fixed the gain")
-    history = json.loads(cl.get_registered_model("decoder-P01").tags["alias_history"])
-    assert [(e["action"], e["version"]) for e in history] == [("retrain", "1"), ("retrain", "2"), ("rollback", "1"),
+    registry.promote(cl, "P01", "2", by="bob", why="fixed the gain", **LOCKS)
+    history = registry.history(cl, "decoder-P01")
+    assert [(e["action"], e["version"]) for e in history] == [("promote", "1"), ("retrain", "2"), ("rollback", "1"),
                                                                ("promote", "2")]
     again, _ = retrain(ds, store, *FAST)  # a person's choice is not undone: the data have not changed
     assert again.lists()["unchanged"] == ["P01"] and str(registry.production(cl, "decoder-P01").version) == "2"

@@ -34,6 +34,12 @@ def test_agreement_with_the_truth():
     assert Q.agreement([50.0, 80.0, 120.0], [0.0, 0.0, 0.0])["spearman"] is None  # constant: undefined
 
 
+def spearman(a, b) -> float:
+    """Rank correlation, written out (no ties in these data): Pearson's r of the ranks."""
+    ranks = [np.argsort(np.argsort(x)).astype(float) for x in (a, b)]
+    return float(np.corrcoef(*ranks)[0, 1])
+
+
 @pytest.fixture(scope="module")
 def q2_study(tmp_path_factory):
     from hhi_ml.commands import study
@@ -61,20 +67,38 @@ def q2_study(tmp_path_factory):
     return path.read_text(), json.loads((path.parent / "results.json").read_text())["q2"], manifest, path.parent
 
 
+SAMPLE_MS = 10.0  # the cohort's 100 Hz: the follower's body is seen once per 10 ms
+ERROR_MS = 2 * SAMPLE_MS  # an estimate of the follower's dead time within two samples of the truth
+
+
 def test_results_hold_each_participant_s_dead_time_interval_and_source(q2_study):
+    """Against the simulator's truth (dataset.json), not against the estimator's own numbers.
+
+    Measured (seed 7): truths 136, 66, 92 ms; estimates off by 0.4, 2.5, 1.3 ms; 95 % intervals at
+    most 22 ms wide, each within 0.3 ms of the truth. The bounds are looser so that another
+    estimator (issue 22) is held to the truth, not to these figures."""
     _, results, manifest, _ = q2_study
+    errors = []
     for p, meta in manifest.participants.items():
-        r = results[p]
+        r, truth = results[p], meta["truth"]["delay_ms"]
+        assert r["true_delay_ms"] == truth
         lo, hi = r["dead_time_interval"]
-        assert lo <= r["dead_time_ms"] <= hi
+        assert abs(r["dead_time_ms"] - truth) <= ERROR_MS, (p, r["dead_time_ms"], truth)
+        assert lo - SAMPLE_MS <= truth <= hi + SAMPLE_MS and hi - lo <= 5 * SAMPLE_MS, (p, lo, hi, truth)
+        errors.append(abs(r["dead_time_ms"] - truth))
         assert r["dead_time_source"] == "follower_body"
-        assert r["true_delay_ms"] == meta["truth"]["delay_ms"]
         assert r["handle_dead_time_ms"] is not None and r["fir_onset_ms"] is not None
         assert set(r["shift_lags_ms"]) == {"v", "omega"}
         assert {"labels", "handle", "follower", "true_response"} <= set(r["shift_lags_ms"]["omega"])
     summary = results["dead_time"]
     assert summary["sources"] == ["follower_body"] and summary["estimate"]["n"] == 3
-    assert summary["estimate"]["spearman"] is not None and summary["estimate"]["median_abs_error_ms"] >= 0
+    estimate = summary["estimate"]
+    assert estimate["median_abs_error_ms"] == pytest.approx(float(np.median(errors)))  # of the errors above
+    assert estimate["median_abs_error_ms"] <= SAMPLE_MS
+    truths = [m["truth"]["delay_ms"] for m in manifest.participants.values()]
+    estimates = [results[p]["dead_time_ms"] for p in manifest.participants]
+    # the truths are 26 ms and more apart: estimates within a sample or two keep their order (n = 3: ρ = 1)
+    assert estimate["spearman"] == pytest.approx(spearman(truths, estimates)) and estimate["spearman"] > 0.99
     assert set(summary["controller_lag_ms"]) == {"v", "omega"}
     assert results["rank_correlation"]["dead_time"] == summary["estimate"]["spearman"]
 

@@ -52,8 +52,11 @@ def finished_study(blocks_dataset, tmp_path_factory):
     return root, proc.stdout
 
 
-def test_report_and_results_answer_every_question(finished_study):
+def test_report_and_results_answer_every_question(finished_study, blocks_dataset):
+    from hhi_ml.dataset.io import read_manifest
+
     root, _ = finished_study
+    truth = {p: meta["truth"]["delay_ms"] for p, meta in read_manifest(blocks_dataset).participants.items()}
     report = (root / "out" / "report.md").read_text()
     for heading in ("## Q0", "## Q0-1", "## Q1", "## Q2", "## Q3"):
         assert heading in report
@@ -63,9 +66,15 @@ def test_report_and_results_answer_every_question(finished_study):
     results = json.loads((root / "out" / "results.json").read_text())
     for p in ("P01", "P02"):
         q2 = results["q2"][p]
-        lo, hi = q2["interval"]
-        assert lo <= q2["best_delay_ms"] <= hi
-        assert q2["true_delay_ms"] is not None
+        assert q2["true_delay_ms"] == truth[p]  # the simulator's truth (dataset.json): 136 and 66 ms
+        for o, entry in q2["by_output"].items():
+            # 12 held-out trials settle a 0-or-100 ms grid: the bootstrap draws agree on the peak (measured
+            # [0, 0] for v, [100, 100] for ω) — an interval spanning the grid would say the data cannot tell
+            assert entry["interval"] == [entry["best_delay_ms"]] * 2, (p, o, entry["interval"])
+        # ω follows the torque by the follower's dead time: its best shift is the grid point nearer the truth
+        # (v's peaks at 0 ms in this 4-epoch decoder — measured, not asserted: the best shift mixes in response lag)
+        grid = q2["by_output"]["omega"]["coarse"]["delays_ms"]
+        assert q2["by_output"]["omega"]["best_delay_ms"] == min(grid, key=lambda d: abs(d - q2["true_delay_ms"]))
         assert (q2["n_units"], q2["repetitions"]) == (12, 2)  # 3 blocks × 4 trials, 1 seed × 2 folds
         assert q2["by_output"]["v"]["coarse"]["delays_ms"] == [0.0, 100.0]  # realised, not the 104 asked for
         assert q2["by_output"]["v"]["grid"] == "coarse"

@@ -40,6 +40,12 @@ def table(rows: list[dict]) -> str:
     return "\n".join("  ".join(str(c).ljust(w) for c, w in zip(row, widths)).rstrip() for row in [head, *body])
 
 
+def _seconds(value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+        raise HhiError(f"lock_timeout_s={value!r}: expected a number of seconds ≥ 0")
+    return float(value)
+
+
 def run(cfg: DictConfig):
     action = str(cfg.action)
     if action not in ACTIONS:
@@ -60,7 +66,8 @@ def run(cfg: DictConfig):
     version = None if cfg.version is None else str(cfg.version)
     why = str(cfg.reason) if cfg.reason else f"{action} by hand"
     move = registry.promote if action == "promote" else registry.rollback
-    version, previous = move(cl, participant, version, by=registry.user(), why=why)
+    version, previous = move(cl, participant, version, by=registry.user(), why=why, lock_dir=str(cfg.lock_dir),
+                             timeout_s=_seconds(cfg.lock_timeout_s))
     print(f"{registry.model_name(participant)}@{registry.PRODUCTION}: v{previous or '–'} → v{version} "
           f"({action} by {registry.user()}: {why})")
     return version

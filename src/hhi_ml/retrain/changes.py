@@ -7,7 +7,9 @@ tracking.register=true`` — its run's whole-dataset ``dataset_hash`` equal to t
 dataset's hash now. A participant is
 
 - ``new``: no version of ``decoder-<participant>`` yet;
-- ``no-production``: versions, none holding ``production`` — trained and offered for promotion;
+- ``no-production``: versions, none holding ``production`` — trained and offered for promotion,
+  unless a retrain already judged a version on these data and kept it (below the floor, or a
+  person moved the alias meanwhile): then ``unchanged``, not a new version every hour;
 - ``changed``: no version covers their data (new trials, relabelled, re-imported);
 - ``unchanged``: some version covers their data — whether it was promoted or kept (a worse
   challenger on these data is not trained again every hour) — so nothing is done.
@@ -70,6 +72,10 @@ def status(cl, participant: Participant, *, force: bool = False, since_ms: int |
         return Status(True, "forced", "retrain.force", prod)
     if not versions:
         return Status(True, "new", f"no {name} yet", prod)
+    judged = [v for v in covering if v.tags.get("decision") == "kept"]
+    if prod is None and judged:
+        return Status(False, "unchanged", f"{name} v{judged[-1].version} was trained on these data (data "
+                      f"{participant.data_hash}) and kept: {judged[-1].tags.get('decision_reason', '?')}", prod)
     if prod is None:
         return Status(True, "no-production", f"{name} has {len(versions)} version(s), none is {registry.PRODUCTION}", prod)
     if covering:

@@ -11,13 +11,14 @@ timer on one machine per store.
 from __future__ import annotations
 
 import os
-import re
 
 from hhi_ml.locks import StoreLock
-
-SAFE = re.compile(r"[^A-Za-z0-9_.+-]")
+from hhi_ml.tracking.registry import lock_label
 
 
 class ParticipantLock(StoreLock):
+    """Held for a whole training; moving the alias takes the shorter registry write lock as well
+    (:func:`hhi_ml.tracking.registry.write_lock`), so a person's rollback never waits for a training."""
+
     def __init__(self, uri: str, participant: str, lock_dir: str | os.PathLike):
-        super().__init__(uri, f"retrain-{SAFE.sub('_', participant)}", lock_dir)
+        super().__init__(uri, lock_label("retrain", participant), lock_dir)

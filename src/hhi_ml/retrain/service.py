@@ -13,6 +13,7 @@ on; only then is the retrain's exit code non-zero.
 
 from __future__ import annotations
 
+import math
 import re
 import time
 import uuid
@@ -23,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from hhi_ml.config import to_primitive
 from hhi_ml.errors import HhiError
-from hhi_ml.retrain.champion import judge
+from hhi_ml.retrain.champion import judge, mean_baseline
 from hhi_ml.retrain.changes import status
 from hhi_ml.retrain.lock import ParticipantLock
 from hhi_ml.retrain.recipe import compose_recipe, load_results, recipe_for
@@ -56,6 +57,13 @@ def _forced(value, participants: list[Participant]) -> set[str]:
     return forced
 
 
+def _number(rt: DictConfig, key: str, expected: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    value = rt.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+        raise HhiError(f"retrain.{key}={value!r}: expected {expected}")
+    return float(value)
+
+
 class Retrain:
     def __init__(self, cfg: DictConfig, *, log: Callable[[str], None] = print, callbacks: list | None = None):
         from hhi_ml.tracking.runs import configure
@@ -65,6 +73,8 @@ class Retrain:
         self.tolerance = float(self.rt.tolerance)
         if not self.tolerance >= 0:
             raise HhiError(f"retrain.tolerance={self.rt.tolerance}: expected a number ≥ 0 (R² the challenger may lose)")
+        self.min_r2 = _number(self.rt, "min_r2", "a held-out R² ≤ 1 every output must reach", hi=1.0)
+        self.write_timeout_s = _number(self.rt, "registry_lock_timeout_s", "seconds ≥ 0", lo=0.0)
         datasets = [cfg.dataset.dir, *(self.rt.get("datasets") or [])]
         self.participants = scan(datasets, cfg.dataset.get("participants", "all"))
         self.forced = _forced(OmegaConf.to_object(self.rt.force) if OmegaConf.is_config(self.rt.force)
@@ -160,22 +170,41 @@ class Retrain:
         except HhiError as exc:
             champion, error = None, str(exc)
         split = to_primitive(train_cfg.data.split)
+        baseline = mean_baseline(result.decoder, result.datamodule.train)
         verdict = judge(result.decoder, str(p.dataset_dir), p.id, split, champion,
-                        str(st.production.version) if st.production else None, self.tolerance, error)
+                        str(st.production.version) if st.production else None, self.tolerance, error,
+                        baseline_decoder=baseline, min_r2=self.min_r2)
+        self._decide(p, name, mv, verdict)
         decision = "promoted" if verdict.promote else "kept"
-        registry.tag_version(cl, name, mv.version, {**verdict.tags, "decision": decision, "decision_reason": verdict.reason})
         cl.set_tag(result.run_id, "decision", decision)
-        if verdict.promote:
-            registry.move_production(cl, name, mv.version, action="retrain", by=registry.user(),
-                                     why=f"hhi-ml retrain {self.id}: {verdict.reason}")
-        where = f"production → v{mv.version}" if verdict.promote else \
-            f"production stays {'v' + str(verdict.champion_version) if verdict.champion_version else 'unset'}"
+        where = f"production → v{mv.version}" if verdict.promote else "production not moved by this retrain"
         self.log(f"  {p.id}: {name} v{mv.version} {decision} — {verdict.reason}; {where}")
         self.summary.add(Outcome(p.id, "trained", decision, verdict.reason, {
             "version": int(mv.version), "run_id": result.run_id, "model": recipe.model, "recipe": recipe.source,
             "delay_ms": result.decoder.delay_ms, "delay_source": recipe.delay_source, "data_hash": p.data_hash,
             "state": st.state, "challenger_score": verdict.challenger, "champion_score": verdict.champion,
-            "champion_version": verdict.champion_version, "seconds": round(seconds, 2), **metrics}))
+            "champion_version": verdict.champion_version, "min_r2": self.min_r2,
+            **{f"baseline_r2_{o}": r2 for o, r2 in verdict.baseline.items()}, "seconds": round(seconds, 2), **metrics}))
+
+    def _decide(self, p: Participant, name: str, mv, verdict) -> None:
+        """Promote by compare-and-set, or keep; the decision is written on the version either way.
+
+        Under the registry write lock, production moves only if it still holds the version the
+        challenger was compared against (``verdict.champion_version``, None: still unset); a
+        person's move meanwhile, or a lock that stays held, keeps the challenger (fail safe)."""
+        tags = lambda decision: {**verdict.tags, "decision": decision, "decision_reason": verdict.reason}  # noqa: E731
+        if verdict.promote:
+            try:
+                with registry.writing(self.client, p.id, str(self.rt.lock_dir), self.write_timeout_s) as lock:
+                    registry.move_production(self.client, name, mv.version, lock=lock, action="retrain",
+                                             by=registry.user(), why=f"hhi-ml retrain {self.id}: {verdict.reason}",
+                                             tags=tags("promoted"), expected=verdict.champion_version)
+                return
+            except HhiError as exc:  # registry.Moved, or the lock stayed held
+                verdict.promote = False
+                verdict.reason += (f"; but {exc} — a move made while this retrain trained is not overridden, not "
+                                   f"promoted" if isinstance(exc, registry.Moved) else f"; not promoted: {exc}")
+        registry.tag_version(self.client, name, mv.version, tags("kept"))
 
     # -- bookkeeping -------------------------------------------------------------------
     def parent(self) -> str:
