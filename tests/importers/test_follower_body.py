@@ -13,6 +13,8 @@ from hhi_ml.errors import HhiError
 from hhi_ml.importers.options import pipeline_options
 from hhi_ml.importers.pipeline import process_block
 from hhi_ml.importers.rosbag import READER as ROSBAG
+from hhi_ml.sim.raw_files import POSE_TOPIC, WRENCH_TOPIC
+from bags import write_ros2_bag
 from raw_synthetic import motion_timeline
 
 TRUNK_TOPIC = "/mocap/trunk/pose"
@@ -80,35 +82,15 @@ def test_a_named_body_the_export_lacks_is_one_line_naming_the_file(motive_day, t
 
 def _bag_with_trunk(path, timeline, trunk: bool = True):
     """A ROS 2 bag: the wrench, the handle's pose and (optionally) the trunk's on one clock, z up."""
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    from hhi_ml.sim.raw_files import POSE_TOPIC, WRENCH_TOPIC, _cdr_messages
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
-    Header, Time, Vector3 = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"], T["geometry_msgs/msg/Vector3"]
-    zero = Vector3(x=0.0, y=0.0, z=0.0)
-    wrench_msg = T["geometry_msgs/msg/WrenchStamped"](header=Header(stamp=Time(sec=0, nanosec=0), frame_id="ft"),
-                                                      wrench=T["geometry_msgs/msg/Wrench"](force=zero, torque=zero))
-    pose_msg = T["geometry_msgs/msg/PoseStamped"](
-        header=Header(stamp=Time(sec=0, nanosec=0), frame_id="world"),
-        pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-                                         orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
     ns = 1_566_000_000 * 10**9 + np.rint(timeline["t"] * 1e9).astype(np.int64)
     uw, heading = timeline["uw"], timeline["heading"]
     quat = np.column_stack([0 * heading, 0 * heading, np.sin(heading / 2), np.cos(heading / 2)])
     back = uw - BEHIND * np.column_stack([np.cos(heading), np.sin(heading)])
-    topics = [(WRENCH_TOPIC, wrench_msg, timeline["wrench"]),
-              (POSE_TOPIC, pose_msg, np.column_stack([uw, np.ones(len(uw)), quat]))]
+    topics = [(WRENCH_TOPIC, "wrench", ns, timeline["wrench"]),
+              (POSE_TOPIC, "pose", ns, np.column_stack([uw, np.ones(len(uw)), quat]))]
     if trunk:
-        topics.append((TRUNK_TOPIC, pose_msg, np.column_stack([back, np.full(len(uw), 1.2), quat])))
-    with Writer(path, version=9) as writer:
-        conns = [writer.add_connection(name, msg.__msgtype__, typestore=store) for name, msg, _ in topics]
-        messages = [_cdr_messages(store, msg, ns, values) for _, msg, values in topics]
-        for i in range(len(ns)):
-            for conn, data in zip(conns, messages):
-                writer.write(conn, int(ns[i]), data[i])
+        topics.append((TRUNK_TOPIC, "pose", ns, np.column_stack([back, np.full(len(uw), 1.2), quat])))
+    write_ros2_bag(path, topics)
 
 
 @pytest.fixture(scope="module")

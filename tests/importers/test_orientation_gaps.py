@@ -12,7 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bags import write_ros2_bag
 from hhi_ml.importers.rosbag import READER as ROSBAG
+from hhi_ml.sim.raw_files import POSE_TOPIC, WRENCH_TOPIC
 
 RATE = 100.0
 OMEGA = 2 * np.pi  # rad/s: one turn a second
@@ -35,21 +37,6 @@ def rotation_error_deg(q: np.ndarray, exact: np.ndarray) -> np.ndarray:
 @pytest.fixture(scope="module")
 def bag(tmp_path_factory):
     """Two seconds of a ROS 2 bag: wrench and handle pose at 100 Hz, the trunk's pose with two dropouts."""
-    from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
-
-    from hhi_ml.sim.raw_files import POSE_TOPIC, WRENCH_TOPIC, _cdr_messages
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    T = store.types
-    Header, Time, Vector3 = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"], T["geometry_msgs/msg/Vector3"]
-    zero = Vector3(x=0.0, y=0.0, z=0.0)
-    wrench_msg = T["geometry_msgs/msg/WrenchStamped"](header=Header(stamp=Time(sec=0, nanosec=0), frame_id="ft"),
-                                                      wrench=T["geometry_msgs/msg/Wrench"](force=zero, torque=zero))
-    pose_msg = T["geometry_msgs/msg/PoseStamped"](
-        header=Header(stamp=Time(sec=0, nanosec=0), frame_id="world"),
-        pose=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
-                                         orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
     k = np.arange(200)
     t = k / RATE
     ns = 1_566_000_000 * 10**9 + k * 10_000_000
@@ -57,15 +44,10 @@ def bag(tmp_path_factory):
     for a, b in (SHORT, LONG):
         kept[a:b] = False
     position = np.column_stack([t, 0 * t, np.ones_like(t)])
-    topics = [(WRENCH_TOPIC, wrench_msg, ns, np.zeros((k.size, 6))),
-              (POSE_TOPIC, pose_msg, ns, np.column_stack([position, turning(t)])),
-              (TRUNK, pose_msg, ns[kept], np.column_stack([position - [0.4, 0, 0], turning(t)])[kept])]
     path = tmp_path_factory.mktemp("bags") / "P01_block1"
-    with Writer(path, version=9) as writer:
-        for name, msg, stamps, values in topics:
-            conn = writer.add_connection(name, msg.__msgtype__, typestore=store)
-            for stamp, data in zip(stamps, _cdr_messages(store, msg, stamps, values)):
-                writer.write(conn, int(stamp), data)
+    write_ros2_bag(path, [(WRENCH_TOPIC, "wrench", ns, np.zeros((k.size, 6))),
+                          (POSE_TOPIC, "pose", ns, np.column_stack([position, turning(t)])),
+                          (TRUNK, "pose", ns[kept], np.column_stack([position - [0.4, 0, 0], turning(t)])[kept])])
     return path
 
 
