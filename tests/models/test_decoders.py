@@ -15,7 +15,8 @@ from hhi_ml.models.decoders import FAMILIES, Decoder, build_decoder
 from hhi_ml.models.decoders.neural import NeuralDecoder
 
 # model → history_ms (short, so that one epoch on the tiny cohort is quick)
-MODELS = {"mlp": 0, "lagged_mlp": 50, "tcn": 100, "gru": 100, "ridge": 200, "admittance": 300, "mean": 0}
+MODELS = {"mlp": 0, "lagged_mlp": 50, "tcn": 100, "gru": 100, "ridge": 200, "admittance": 300, "causal": 600,
+          "mean": 0}
 DELAY_MS = 30
 
 
@@ -48,7 +49,7 @@ def fitted(labelled_dataset):
 
 
 def test_each_kind_has_its_family_and_an_unknown_kind_is_refused():
-    assert set(FAMILIES) == {"neural", "ridge", "admittance", "mean"}
+    assert set(FAMILIES) == {"neural", "ridge", "admittance", "causal", "mean"}
     for kind, cls in FAMILIES.items():
         assert issubclass(cls, Decoder) and cls.kind == kind
         assert cls.__module__ == f"hhi_ml.models.decoders.{kind}"  # one module per family

@@ -5,7 +5,7 @@ inputs: all              # all | planar (Fx, Fz, Ty) | forces | torques | a list
 outputs: [v, omega]      # any labelled columns
 delay_ms: 0              # forces from this much earlier than the twist they predict (0-300+), in whole samples (halves up)
 history_ms: ${model.history_ms}   # span of past wrench in each window (sequence models), in whole samples
-window: true             # learn from the 2.5-6 m window; false = whole trials, "with transients"
+window: ${oc.select:model.window,true}  # true: learn from the 2.5-6 m window; false = whole trials, "with transients" (a model may set its own default, model.window)
 split:
   kind: trial            # trial: whole trials held out | kfold: trial folds | block: whole blocks held out | block_kfold: block folds | thesis: the study's random samples
   test: 0.2

@@ -6,7 +6,7 @@ makes an unfitted decoder; ``Decoder.load(directory)`` reads a saved one of any 
 torch, numpy and pandas only — never Lightning or Hydra (the logged pyfunc relies on it).
 """
 
-from hhi_ml.models.decoders import admittance, mean, neural, ridge  # noqa: F401  (each registers its family)
+from hhi_ml.models.decoders import admittance, causal, mean, neural, ridge  # noqa: F401  (each registers its family)
 from hhi_ml.models.decoders.base import FORMAT_VERSION, Decoder
 from hhi_ml.models.decoders.registry import FAMILIES, build_decoder, decoder_class, register
 from hhi_ml.models.decoders.stream import StreamPredictor, predict_stream
