@@ -26,6 +26,8 @@ from hhi_ml.models.datamodule import TwistDataModule
 from hhi_ml.models.decoders import Decoder, build_decoder
 from hhi_ml.models.trainer_options import trainer_options
 from hhi_ml.models.windows import inputs_tag
+from hhi_ml.sim.cohort import trial_identities
+from hhi_ml.sim.participant import truth_digest
 
 
 @dataclass
@@ -176,6 +178,12 @@ def prepare_job(cfg: DictConfig) -> Prepared:
     decoder.check_trainer_options(options)  # before a run is opened
     decoder.provenance = {**decoder.provenance, "participant": dm.participant, "dataset_dir": str(dm.dataset_dir),
                           "window": dm.window, "split": dict(dm.split_cfg)}
+    # who the participant is (a simulated one's parameters, hashed): playback on another dataset
+    # of the same participant checks it (playback/participant.py)
+    truth = dm.manifest.participants.get(str(dm.participant), {}).get("truth")
+    if truth_digest(truth) is not None:
+        decoder.provenance.update(participant_truth=truth_digest(truth),
+                                  trials_truth=trial_identities(truth, dm.manifest.provenance.get("paths")))
     return Prepared(cfg, options, figures, dm, decoder, warm)
 
 

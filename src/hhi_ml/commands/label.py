@@ -36,18 +36,24 @@ def _label(cfg: DictConfig, directory: Path, options: dict) -> Path:
     labelled, voided = {}, {}
     for pid in participants:
         frame = read_participant(directory, pid, manifest=manifest, include_void=True)  # a void trial is retried
+        cuts: dict[str, str] = {}  # trials whose walk turns back along X: their window cut along s
         try:
-            labelled[pid], mse, void = label_participant(frame, **options)
+            labelled[pid], mse, void = label_participant(frame, notes=cuts, **options)
         except HhiError as exc:
             raise HhiError(f"{directory / (pid + '.parquet')}: {exc}") from None
         meta = manifest.participants[pid]
         meta["tracking_mse_m2"] = mse
         meta["window_samples"] = int(labelled[pid]["window"].sum())
         meta.pop("void_trials", None)
+        meta.pop("window_by_arc", None)
+        if cuts:
+            meta["window_by_arc"] = cuts
         if void:
             meta["void_trials"] = {key: f"labelling: {cause}" for key, cause in void.items()}
             voided.update({f"{pid} block {k.replace('-', ' trial ')}": cause for k, cause in void.items()})
-        print(_summary(pid, labelled[pid], mse, void, cfg))
+        print(_summary(pid, labelled[pid], mse, void, cfg)
+              + (f"; {len(cuts)} trials turn back along X, their window cut along the arc length s "
+                 f"(dataset.json window_by_arc)" if cuts else ""))
     if not any(manifest.participants[p].get("tracking_mse_m2") for p in participants):
         first = "; ".join(f"{where}: {cause}" for where, cause in list(voided.items())[:3])
         raise HhiError(f"{directory}: no trial can be labelled ({len(voided)} void: {first}"

@@ -5,8 +5,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
+from hhi_ml.config import to_primitive
 from hhi_ml.dataset.io import MANIFEST, read_manifest, write_dataset
 from hhi_ml.errors import HhiError
 from hhi_ml.sim.cohort import simulate_clean, simulate_cohort
@@ -25,13 +26,15 @@ def run(cfg: DictConfig) -> Path:
     raw_formats = list(cfg.get("raw", {}).get("formats") or [])
     if raw_dir is not None:
         _check_raw_target(Path(raw_dir), raw_formats)
+    paths = c.get("paths")  # None: the study's four; a bad path is one line (sim.paths.parse_paths)
+    paths = to_primitive(paths) if OmegaConf.is_config(paths) else paths
     started = time.perf_counter()
     try:
-        clean = simulate_clean(int(c.participants), int(c.blocks), int(cfg.seed), float(c.dt))
+        clean = simulate_clean(int(c.participants), int(c.blocks), int(cfg.seed), float(c.dt), paths)
         manifest, frames = simulate_cohort(participants=int(c.participants), blocks=int(c.blocks),
                                            seed=int(cfg.seed), sample_rate_hz=float(c.sample_rate_hz),
                                            dt=float(c.dt), max_gap_samples=int(c.max_gap_samples), clean=clean,
-                                           follower_tracking=bool(c.get("follower_tracking", False)))
+                                           follower_tracking=bool(c.get("follower_tracking", False)), paths=paths)
     except ValueError as exc:
         raise HhiError(f"cohort: {exc}") from None
     path = write_dataset(target, manifest, frames, overwrite=overwrite)
@@ -41,7 +44,8 @@ def run(cfg: DictConfig) -> Path:
         raw = write_raw(clean, raw_dir, raw_formats, capture_noise=bool(cfg.raw.get("capture_noise", True)))
         print(f"raw recordings ({', '.join(raw_formats)}) with their ground truth → {raw}")
     samples = sum(len(f) for f in frames.values())
-    print(f"simulated {len(frames)} participants × {c.blocks} blocks × 4 trials = {samples} samples "
+    per_block = len(paths) if paths else 4
+    print(f"simulated {len(frames)} participants × {c.blocks} blocks × {per_block} trial{'s' * (per_block != 1)} = {samples} samples "
           f"in {time.perf_counter() - started:.1f} s → {path}")
     return path
 

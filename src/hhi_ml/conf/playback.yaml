@@ -16,7 +16,7 @@ model_uri: ???           # `hhi-ml playback model=…` sets this (conf/model/ is
 data:
   participant: ???       # whose trials are played back (closed loop: whose leader, arm and grip)
 mode: open_loop          # open_loop: the decoded (v, omega) of the recorded wrench | closed_loop: the leader in the loop
-trials: all              # all | test (the decoder's held-out trials) | a count (held-out trials first) | [block-trial, …]
+trials: all              # all | test (the decoder's held-out trials; on another dataset of its participant, every trial it never saw) | a count (held-out trials first) | [block-trial, …]
 seed: 0                  # closed loop: the leader's drift and gait phases, the sensor's bias and noise
 figures: 4               # per-trial figures for the first this many trials
 threads: 1               # torch threads: one sample at a time gains nothing from more, and loses a lot on a busy machine

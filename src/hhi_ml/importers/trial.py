@@ -14,6 +14,7 @@ from hhi_ml.importers.base import WRENCH_CHANNELS
 from hhi_ml.importers.frames import initial_direction, rotate
 from hhi_ml.importers.options import PipelineOptions
 from hhi_ml.importers.trials import plan_gaps
+from hhi_ml.robot.labelling import axis_turns_back
 
 
 @dataclass
@@ -136,6 +137,10 @@ def finish_trial(seg: Segment, opts: PipelineOptions, participant: str, block: i
             flags.append(f"empty window: reaches {extent:.2f} m along X, short of the {lo:g}–{hi:g} m window")
         elif extent < hi:
             flags.append(f"short: reaches {extent:.2f} m along X, inside the {lo:g}–{hi:g} m window")
+        # a U-turn or a turn beyond 90°: the window is not one stretch along X (``hhi-ml label`` cuts it along s)
+        turned = axis_turns_back(along, lo, hi)
+        if turned:
+            flags.append(f"turns back: {turned} by hhi-ml label")
         entry.update(status="flagged" if flags else "kept", samples=int(b - a), reach_m=round(extent, 3))
         if flags:
             entry["flags"] = flags

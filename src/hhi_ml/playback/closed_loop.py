@@ -92,7 +92,7 @@ def closed_loop_measures(run: dict, track: dict, human: dict | None, rate_hz: fl
     walked = track["s"][min(len(run["x"]), len(track["s"])) - 1] / track["length"]
     out = {"completed": bool(run["completed"]), "lost_at_s": run["lost_at_s"],
            "progress": 1.0 if run["completed"] else float(walked),
-           **following(run, track, path_polyline(track["path"]), rate_hz, opts)}
+           **following(run, track, _polyline(track), rate_hz, opts)}
     if human is not None:
         out.update(resemblance(_handle_speed(run, rate_hz), human, rate_hz, opts))
     if "wheel_left" in run:
@@ -100,6 +100,12 @@ def closed_loop_measures(run: dict, track: dict, human: dict | None, rate_hz: fl
         out["peak_wheel_speed"] = float(wheels.max()) if wheels.size else 0.0
         out["limited_fraction"] = float(run["shaper"]["limited_fraction"])
     return out
+
+
+def _polyline(track: dict) -> np.ndarray:
+    """The leader's path of a track: its own (``guided.leader_tracks`` records it: a dataset may
+    walk paths other than the study's four), else the study's path of that name."""
+    return track["polyline"] if "polyline" in track else path_polyline(track["path"])
 
 
 def _handle_speed(run: dict, rate_hz: float) -> dict:

@@ -58,8 +58,16 @@ def truth_of(manifest, participant: str) -> dict:
     return truth
 
 
-def chosen_trials(decoder, dataset_dir, frame, participant: str, trials) -> list[tuple[int, int]]:
-    """The trials ``trials`` selects (held-out ones first) for this decoder on this participant."""
+def chosen_trials(decoder, dataset_dir, frame, participant: str, trials, manifest=None) -> list[tuple[int, int]]:
+    """The trials ``trials`` selects (held-out ones first) for this decoder on this participant.
+
+    With ``manifest``, a dataset other than the decoder's own of the same simulated participant
+    (other paths, more blocks) counts as held out every trial the decoder never saw
+    (``session.unseen_trials``: ``trials=test`` plays those), and one whose participant of that id
+    is another person is refused."""
+    unseen = None if manifest is None else session.unseen_trials(decoder, dataset_dir, manifest, participant)
+    if unseen is not None:
+        return session.select_trials(frame, trials, unseen)
     return session.select_trials(frame, trials, session.held_out_trials(decoder, dataset_dir, participant))
 
 
@@ -86,9 +94,11 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
     unknown = [r for r in references if r not in REFERENCES]
     if unknown:
         raise HhiError(f"closed_loop.references: unknown {', '.join(unknown)} (expected {', '.join(REFERENCES)})")
-    chosen = chosen_trials(decoder, dataset_dir, frame, participant, trials)
+    chosen = chosen_trials(decoder, dataset_dir, frame, participant, trials, manifest)
     result = {"participant": participant, "mode": mode, "backend": setup.backend, "decoder": describe_decoder(decoder, uri),
-              "trials_played": [f"{b}-{t}" for b, t in chosen]}
+              "trials_played": [f"{b}-{t}" for b, t in chosen],
+              # another dataset of the decoder's own participant: "test" = every trial it never saw
+              "unseen_dataset": session.unseen_trials(decoder, dataset_dir, manifest, participant) is not None}
     figures = {}
     if mode == "open_loop":
         out = session.open_loop(decoder, frame, chosen, setup)
@@ -108,9 +118,12 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
     params = None
     if "admittance" in references:
         split = decoder.provenance.get("split") if decoder.provenance.get("participant") == participant else None
-        followers["admittance"], params = session.fit_admittance(dataset_dir, participant, split, admittance["model"],
+        # on another dataset of the decoder's participant every trial played is unseen: the
+        # admittance is fitted where the decoder was, on its training trials, not on these
+        fitted_on = decoder.provenance["dataset_dir"] if result["unseen_dataset"] else dataset_dir
+        followers["admittance"], params = session.fit_admittance(fitted_on, participant, split, admittance["model"],
                                                                  admittance, setup)
-    world = {"paths": truth, "leader": truth, "grip": truth}
+    world = session.world_of(manifest, truth, truth, truth)
     out = session.closed_loop(followers, world, chosen, setup, human="human" in references,
                               prepared=prepared if "human" in references else None)
     rows = out["rows"]
@@ -130,7 +143,7 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
             raise HhiError(f"closed_loop.new_leader: {leader_id} is this participant; a new leader is someone else")
         lead = truth_of(manifest, leader_id)
         o = session.closed_loop({"decoder": session.decoder_follower(decoder)},
-                                {"paths": truth, "leader": lead, "grip": truth}, chosen, setup, human=False)
+                                session.world_of(manifest, truth, lead, truth), chosen, setup, human=False)
         cases["new_leader"][leader_id] = {"trials": o["rows"]["decoder"], "summary": session.summarize(o["rows"]["decoder"])}
     result["cases"] = cases
     result["published"] = PUBLISHED

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -21,7 +22,10 @@ from hhi_ml.playback.open_loop import play_trial
 from hhi_ml.robot.backends import make_backend
 from hhi_ml.robot.shaper import CommandShaper, ShaperLimits
 from hhi_ml.robot.unicycle import DiffDriveRobot
+from hhi_ml.sim.cohort import trial_identities
 from hhi_ml.sim.guided import Arm, Handle, human_followers, leader_spec, leader_tracks
+from hhi_ml.sim.participant import truth_digest
+from hhi_ml.sim.paths import SAMPLED, dataset_paths
 from hhi_ml.sim.sensor import WrenchSensor
 
 ROW_KEYS = ("block", "trial", "completed", "curvature_corr", "heading_agreement", "speed_dtw", "endpoint_error_m",
@@ -80,6 +84,51 @@ def _held_out(decoder, dataset_dir, participant: str) -> list[tuple[int, int]]:
     dm.setup()
     keys = trial_keys(dm.frame)
     return [keys[i] for i in sorted(set(int(t) for t in dm.test.trial))]
+
+
+def unseen_trials(decoder, dataset_dir, manifest, participant: str) -> list[tuple[int, int]] | None:
+    """On another dataset of the decoder's own (simulated) participant, the trials it never saw:
+    those whose walk (``sim.cohort.trial_identities``) is not one of its training dataset's. None
+    on its own dataset (the held-out trials apply), for another participant's decoder and for a
+    real recording (no truth to tell). Refuses a dataset whose participant of that id is another
+    person (other parameters: another seed), and one it cannot tell apart from the decoder's."""
+    prov = decoder.provenance
+    truth = manifest.participants.get(participant, {}).get("truth") or {}
+    here = truth_digest(truth)
+    if prov.get("participant") != participant or here is None:
+        return None
+    trained_dir = prov.get("dataset_dir")
+    same_dir = trained_dir is not None and Path(trained_dir).resolve() == Path(dataset_dir).resolve()
+    person, walks = prov.get("participant_truth"), prov.get("trials_truth")
+    if person is None:  # a decoder from before truths were recorded: its dataset's, if it is still there
+        if same_dir:
+            return None
+        person, walks = _training_truth(trained_dir, participant)
+        if person is None:
+            raise HhiError(f"{dataset_dir}: cannot check that {participant} here is the participant the decoder was "
+                           f"trained on (it records no truth digest and its dataset {trained_dir} has none); "
+                           f"play it on its own dataset, or retrain it")
+    if person != here:
+        raise HhiError(f"{dataset_dir}: {participant} here is not the participant the decoder was trained on (truth "
+                       f"{here}, its training data's {person}, {trained_dir}): another person under the same id; a "
+                       f"decoder plays another dataset of its own participant only (simulated with the same seed)")
+    mine = trial_identities(truth, manifest.provenance.get("paths"))
+    if sorted(mine) == sorted(walks or []):
+        return None  # the same walks (a copy, or the dataset relabelled): its own split holds
+    keys = [(int(t["block"]), int(t["trial"])) for t in truth.get("trials", [])]
+    return [k for k, walk in zip(keys, mine) if walk not in set(walks or [])]
+
+
+def _training_truth(dataset_dir, participant: str):
+    """(truth digest, trial identities) of ``participant`` in a decoder's training dataset, or (None, None)."""
+    from hhi_ml.dataset.io import read_manifest
+
+    try:
+        manifest = read_manifest(Path(dataset_dir))
+    except (HhiError, OSError, TypeError, ValueError):
+        return None, None
+    truth = manifest.participants.get(participant, {}).get("truth") or {}
+    return truth_digest(truth), trial_identities(truth, manifest.provenance.get("paths"))
 
 
 def select_trials(frame: pd.DataFrame, which, held_out: list[tuple[int, int]]) -> list[tuple[int, int]]:
@@ -146,11 +195,23 @@ def trial_truth(truth: dict, trials) -> dict:
 
 
 def _specs(world: dict, trials, setup: Setup) -> list:
+    """The leaders of ``trials``; ``world["routes"]``: the dataset's paths by name (``sim.paths.dataset_paths``),
+    when it walks others than the study's four."""
     paths, leader = world["paths"], world["leader"]
     meta = trial_truth(paths, trials)
     new_leader = leader is not paths
+    routes = world.get("routes") or SAMPLED
+    unknown = sorted({meta[k]["path"] for k in trials} - set(routes))
+    if unknown:
+        raise HhiError(f"closed loop: trials walk {', '.join(map(repr, unknown))}, a path dataset.json does not define "
+                       f"(provenance.paths; known: {', '.join(routes)})")
     return [leader_spec(meta[k]["path"], leader["cruise_speed"] if new_leader else meta[k]["cruise_speed"],
-                        setup.seed, *k) for k in trials]
+                        setup.seed, *k, route=routes[meta[k]["path"]]) for k in trials]
+
+
+def world_of(manifest, paths: dict, leader: dict, grip: dict) -> dict:
+    """A closed loop's world: whose trials (``paths``: truth), whose leader and grip, on the dataset's paths."""
+    return {"paths": paths, "leader": leader, "grip": grip, "routes": dataset_paths(manifest.provenance)}
 
 
 def prepare(worlds: list[tuple[dict, list]], setup: Setup) -> list[tuple[list, list]]:

@@ -30,6 +30,11 @@ from hhi_ml.robot.unicycle import (
 )
 
 WINDOW_BY = ("axis", "arc")
+# A walk that turns back along X (a U-turn, a turn beyond 90° of the start heading) is not one
+# stretch along the axis: the axis would cut the window on the way out and again on the way back.
+# Backing up by more than this inside the window's span counts (the smoothed path: a gait's surge
+# never moves the handle backwards, capture noise is below a millimetre).
+TURN_BACK_M = 0.1
 
 
 def track_reference(
@@ -104,7 +109,9 @@ def label_trial(
 
     s is the arc length of the smoothed reference path from the first sample. window marks the
     samples kept for learning (the study kept 2.5–6 m): with ``window_by="axis"`` the distance
-    along the walking axis x − x[0], with ``"arc"`` the arc length s, inside [lo, hi].
+    along the walking axis x − x[0], with ``"arc"`` the arc length s, inside [lo, hi]. A walk
+    that turns back along X inside the window's span (:func:`axis_turns_back`, which says why)
+    is cut along s even with ``"axis"``.
 
     tracking_mse = mean over samples of (x_r − x)² + (y_r − y)² [m²], the squared distance
     between reference and robot. The thesis's per-trial "MSE" (0.03–0.13) is quoted in metres,
@@ -119,12 +126,26 @@ def label_trial(
 
     s = np.concatenate(([0.0], np.cumsum(np.hypot(np.diff(ref["x_r"]), np.diff(ref["y_r"])))))
     x = np.asarray(x, dtype=float)
-    along = x - x[0] if window_by == "axis" else s
+    along = x - x[0] if window_by == "axis" and axis_turns_back(x - x[0], lo, hi) is None else s
     labels["s"] = s
     labels["window"] = (along >= lo) & (along <= hi)
 
     squared = (ref["x_r"] - labels["robot_X"]) ** 2 + (ref["y_r"] - labels["robot_Y"]) ** 2
     return labels, float(np.mean(squared))
+
+
+def axis_turns_back(along, lo: float, hi: float) -> str | None:
+    """Why the walking axis cannot cut the [lo, hi] window of this path (``along``: the handle's
+    distance down the walking axis, X − X₀), or None: the walk backs up along X by more than
+    :data:`TURN_BACK_M` while inside the window's span, so it passes through the span more than once.
+    (The importers flag such a trial with it too.)"""
+    along = np.asarray(along, dtype=float)
+    behind = np.maximum.accumulate(along) - along
+    back = (along >= lo) & (along <= hi) & (behind > TURN_BACK_M)
+    if not back.any():
+        return None
+    return (f"the walk turns back along X (from {float(np.max(along)):.2f} m to {float(along[-1]):.2f} m), so the axis "
+            f"would cut the {lo:g}–{hi:g} m window twice; cut along the arc length s instead")
 
 
 def labelling_options(robot_cfg) -> dict:
@@ -170,14 +191,17 @@ def label_frame(frame, **options) -> tuple["pd.DataFrame", dict[str, float]]:
     return out, mse
 
 
-def label_participant(frame, **options) -> tuple["pd.DataFrame", dict[str, float], dict[str, str]]:
+def label_participant(frame, notes: dict | None = None,
+                      **options) -> tuple["pd.DataFrame", dict[str, float], dict[str, str]]:
     """Label every trial of one participant's frame, voiding those that cannot be labelled.
 
     Returns (the frame with label columns, tracking MSE per labelled trial, cause per void trial),
     both keyed ``"<block>-<trial>"``. A void trial keeps its rows (the recording is not lost, and
     a later labelling may succeed) with NaN labels and ``window`` false; the dataset's readers
     skip it once the manifest lists it (``hhi_ml.dataset.io.void_trials``). A bad option is an
-    error, not a void: it is checked once, before any trial.
+    error, not a void: it is checked once, before any trial. ``notes``, if given, receives the
+    trials whose window was cut along s though asked along the axis, with the reason
+    (:func:`axis_turns_back`).
     """
     import pandas as pd
 
@@ -199,6 +223,11 @@ def label_participant(frame, **options) -> tuple["pd.DataFrame", dict[str, float
         for name in LABELS:
             columns[name][rows] = labels[name]
         mse[key] = float(trial_mse)
+        if notes is not None and options.get("window_by", "axis") == "axis":  # as label_trial decided it
+            x = out["X"].to_numpy()[rows]
+            note = axis_turns_back(x - x[0], *_window(options.get("window", (2.5, 6.0))))
+            if note:
+                notes[key] = note
     return pd.concat([out, pd.DataFrame(columns)], axis=1), mse, void
 
 

@@ -1,9 +1,12 @@
 """Generate a simulated cohort in the canonical format, with its ground truth.
 
-Participants × blocks × 4 trials; each block walks the four paths in a shuffled order.
-Everything is drawn from one seed through ``numpy.random.SeedSequence``: participant ``i``'s
-parameters and trials depend only on ``(seed, i)``, so a cohort of 3 is the first 3 of a
-cohort of 6.
+Participants × blocks × trials; each block walks every path once, in a shuffled order (the
+study's four by default, or ``paths``: ``cohort.paths``, recorded in dataset.json's
+``provenance.paths``). Everything is drawn from one seed through ``numpy.random.SeedSequence``:
+participant ``i``'s parameters and trials depend only on ``(seed, i)``, so a cohort of 3 is the
+first 3 of a cohort of 6. The parameters are the first draws of that stream, before any trial:
+they depend on the seed alone, not on the paths, so a cohort that walks other paths has the same
+participants (the same truth) as the default one.
 
 ``follower_tracking`` also records the follower's body (a second rigid body on the trunk) as
 ``follower_X``, ``follower_Y``, ``follower_heading``, through the same motion-capture model as
@@ -23,12 +26,12 @@ from hhi_ml import __version__
 from hhi_ml.dataset.gaps import fill_gaps
 from hhi_ml.dataset.io import DatasetManifest
 from hhi_ml.dataset.schema import FOLLOWER
-from hhi_ml.sim.paths import PATHS
+from hhi_ml.sim.paths import sampled_paths
 from hhi_ml.sim.participant import RANGES, Participant
 from hhi_ml.sim.sensor import MotionCapture, WrenchSensor
 from hhi_ml.sim.walker import TrialSpec, simulate_trials
 
-TRIALS_PER_BLOCK = 4  # the four paths
+TRIALS_PER_BLOCK = 4  # the study's four paths (a cohort of its own paths walks each of them once a block)
 FOLLOWER_STREAM = 0x666F6C6C  # "foll": the follower body's motion-capture noise has its own generator
 
 
@@ -55,31 +58,38 @@ class CleanCohort:
     dt: float
     blocks: int
     seed: int
+    paths: dict | None = None  # the cohort's own paths (configuration form), None: the study's four
 
     def trials_of(self, index: int):
         """(block, trial, spec, run) of participant ``index``, in recording order."""
         return [(b, t, s, r) for r, s, o, (b, t) in zip(self.runs, self.specs, self.owners, self.keys) if o == index]
 
 
-def simulate_clean(participants: int = 6, blocks: int = 6, seed: int = 0, dt: float = 0.002) -> CleanCohort:
-    """Draw the participants and integrate every trial (no sensor, no motion capture)."""
+def simulate_clean(participants: int = 6, blocks: int = 6, seed: int = 0, dt: float = 0.002,
+                   paths: dict | None = None) -> CleanCohort:
+    """Draw the participants and integrate every trial (no sensor, no motion capture).
+
+    ``paths``: name → segments in configuration form (``sim.paths.parse_paths``); None: the study's four.
+    """
     if participants < 1 or blocks < 1:
         raise ValueError("need at least one participant and one block")
+    routes = sampled_paths(paths)  # a bad path is named before anything is drawn
     roots = np.random.SeedSequence(seed).spawn(participants)
     people, rngs, specs, owners, keys = [], [], [], [], []
     for i, root in enumerate(roots):
         rng = np.random.default_rng(root)
-        person = Participant.draw(rng, dt)
+        person = Participant.draw(rng, dt)  # first: the participant does not depend on the paths
         people.append(person)
         rngs.append(rng)
         for block in range(1, blocks + 1):
-            for trial, path in enumerate(rng.permutation(list(PATHS)), start=1):
+            for trial, path in enumerate(rng.permutation(list(routes)), start=1):
                 specs.append(TrialSpec(
                     path=str(path),
                     cruise_speed=person.cruise_speed * float(1 + 0.04 * rng.standard_normal()),
                     drift_phase=float(rng.uniform(0, 2 * np.pi)),
                     gait_phase=float(rng.uniform(0, 2 * np.pi)),
                     leader_phase=float(rng.uniform(0, 2 * np.pi)),
+                    route=None if paths is None else routes[str(path)],
                 ))
                 owners.append(i)
                 keys.append((block, trial))
@@ -87,7 +97,13 @@ def simulate_clean(participants: int = 6, blocks: int = 6, seed: int = 0, dt: fl
     runs = simulate_trials(specs, params, dt=dt)
     return CleanCohort(people=people, specs=specs, owners=owners, keys=keys, runs=runs,
                        rng_states=[copy.deepcopy(r.bit_generator.state) for r in rngs],
-                       dt=dt, blocks=blocks, seed=seed)
+                       dt=dt, blocks=blocks, seed=seed, paths=None if paths is None else plain_paths(paths))
+
+
+def plain_paths(paths: dict) -> dict[str, list[list]]:
+    """A configuration mapping of paths as plain JSON lists (for dataset.json)."""
+    return {str(name): [[str(seg[0]), *(float(v) for v in seg[1:])] for seg in segments]
+            for name, segments in paths.items()}
 
 
 def simulate_cohort(
@@ -101,11 +117,13 @@ def simulate_cohort(
     mocap: MotionCapture = MotionCapture(),
     clean: CleanCohort | None = None,
     follower_tracking: bool = False,
+    paths: dict | None = None,
 ) -> tuple[DatasetManifest, dict[str, pd.DataFrame]]:
     """Simulate the cohort; return its manifest (with ground truth) and one frame per participant.
 
     ``clean`` (from :func:`simulate_clean` with the same arguments) skips the integration.
     ``follower_tracking`` adds the follower's body pose columns (see the module docstring).
+    ``paths``: the cohort's own paths (configuration form), None: the study's four.
     """
     if participants < 1 or blocks < 1:
         raise ValueError("need at least one participant and one block")
@@ -113,9 +131,11 @@ def simulate_cohort(
     if decimation < 1 or abs(decimation * dt * sample_rate_hz - 1.0) > 1e-9:
         raise ValueError(f"sample_rate_hz {sample_rate_hz} is not a whole fraction of 1/dt = {1 / dt:g} Hz")
     if clean is None:
-        clean = simulate_clean(participants, blocks, seed, dt)
+        clean = simulate_clean(participants, blocks, seed, dt, paths)
     elif (len(clean.people), clean.blocks, clean.seed, clean.dt) != (participants, blocks, seed, dt):
         raise ValueError("clean cohort was simulated with other participants, blocks, seed or dt")
+    elif paths is not None and clean.paths != plain_paths(paths):
+        raise ValueError("clean cohort was simulated with other paths")
     people, specs, owners, keys, runs = clean.people, clean.specs, clean.owners, clean.keys, clean.runs
     rngs = []
     for state in clean.rng_states:
@@ -180,6 +200,8 @@ def simulate_cohort(
             "motion_capture": asdict(mocap),
             # only when on: a cohort without the follower's body keeps its manifest as it was
             **({"follower_tracking": True} if follower_tracking else {}),
+            # only when given: the default cohort keeps its manifest as it was (the study's four)
+            **({"paths": clean.paths} if clean.paths is not None else {}),
             "parameter_ranges": {k: {"low": lo, "high": hi, "unit": unit, "meaning": doc}
                                  for k, (lo, hi, unit, doc) in RANGES.items()},
         },
@@ -194,3 +216,19 @@ def _follower_body(run: dict, sl: slice, mocap: MotionCapture, rate_hz: float, r
                                             run["follower_heading"][sl], rate_hz, rng)
     columns = {c: fill_gaps(a, max_gap_samples, where) for c, a in zip(FOLLOWER, (x, y, heading))}
     return columns, dropouts
+
+
+def trial_identities(truth: dict | None, paths: dict | None) -> list[str]:
+    """A short hash per simulated trial of a participant (dataset.json ``truth.trials``): its block,
+    number, path (with its segments when the cohort has its own, ``provenance.paths``), cruise
+    speed and length. Equal hashes, the same walk: playback tells a decoder's training trials
+    from a dataset's others by them. [] for a participant without truth (a real recording)."""
+    import hashlib
+    import json
+
+    out = []
+    for t in (truth or {}).get("trials", []):
+        path = t.get("path")
+        key = [t.get("block"), t.get("trial"), path, (paths or {}).get(path), t.get("cruise_speed"), t.get("samples")]
+        out.append(hashlib.sha256(json.dumps(key).encode()).hexdigest()[:12])
+    return out

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hhi_ml.sim.paths import SAMPLED
+from hhi_ml.sim.paths import SAMPLED, SampledPath
 from hhi_ml.sim.participant import RANGES
 from hhi_ml.sim.sensor import WrenchSensor
 from hhi_ml.sim.walker import (
@@ -48,13 +48,15 @@ from hhi_ml.sim.walker import (
 MAX_STRETCH_M = 0.8
 
 
-def leader_spec(path: str, cruise_speed: float, seed, block: int, trial: int) -> TrialSpec:
+def leader_spec(path: str, cruise_speed: float, seed, block: int, trial: int,
+                route: SampledPath | None = None) -> TrialSpec:
     """The leader of a recorded trial: its path and cruise speed (dataset.json records both);
-    the slow drift and gait phases, which it does not record, drawn from ``(seed, block, trial)``."""
+    the slow drift and gait phases, which it does not record, drawn from ``(seed, block, trial)``.
+    ``route``: the path itself when it is not one of the study's four (a dataset's own paths)."""
     rng = np.random.default_rng([int(seed), int(block), int(trial)])
     drift, gait, lead = rng.uniform(0, 2 * np.pi, 3)
     return TrialSpec(path=str(path), cruise_speed=float(cruise_speed), drift_phase=float(drift),
-                     gait_phase=float(gait), leader_phase=float(lead))
+                     gait_phase=float(gait), leader_phase=float(lead), route=route)
 
 
 def _track(rec: dict, stopped: int, end: int, decimation: int, rate_hz: float, spec: TrialSpec, length: float) -> dict:
@@ -63,6 +65,7 @@ def _track(rec: dict, stopped: int, end: int, decimation: int, rate_hz: float, s
     track["time"] = np.arange(len(track["x"])) / rate_hz
     track["arrived"] = None if stopped < 0 else int(math.ceil(stopped / decimation))
     track["path"], track["length"] = spec.path, float(length)
+    track["polyline"] = path_polyline(spec.sampled)  # what lateral deviation is measured from
     return track
 
 
@@ -164,7 +167,8 @@ class Handle:
         return measured[0], f[0], float(np.hypot(*(pL[0] - pR[0]))), (float(handle[0]), float(handle[1]))
 
 
-def path_polyline(path: str) -> np.ndarray:
-    """The leader's path (M, 2), densely sampled: what lateral deviation is measured from."""
-    p = SAMPLED[path]
+def path_polyline(path: str | SampledPath) -> np.ndarray:
+    """The leader's path (M, 2), densely sampled: what lateral deviation is measured from
+    (a name: one of the study's four)."""
+    p = SAMPLED[path] if isinstance(path, str) else path
     return np.column_stack([p.x, p.y])

@@ -135,3 +135,16 @@ class Participant:
 
     def to_dict(self) -> dict[str, float]:
         return {k: round(v, 6) for k, v in asdict(self).items()}
+
+
+def truth_digest(truth) -> str | None:
+    """A short hash of a simulated participant's parameters (dataset.json ``truth``, the
+    :data:`RANGES` keys as recorded): equal for the same person whatever paths they walked,
+    None for a participant without them (a real recording)."""
+    import hashlib
+    import json
+
+    if not truth or any(k not in truth for k in RANGES):
+        return None
+    values = {k: round(float(truth[k]), 6) for k in RANGES}
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:16]

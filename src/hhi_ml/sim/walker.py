@@ -39,11 +39,11 @@ gains, nonlinearity, delay and grip, which is what makes decoders participant-sp
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from hhi_ml.sim.paths import SAMPLED
+from hhi_ml.sim.paths import SAMPLED, SampledPath
 
 G_NORM = 1.2  # m/s at which gait amplitudes and step frequency are quoted
 # One leader guided every participant: their gait is a constant of the protocol.
@@ -62,6 +62,17 @@ class TrialSpec:
     drift_phase: float  # phase of the leader's slow speed drift
     gait_phase: float  # follower's initial gait phase
     leader_phase: float  # leader's initial gait phase
+    # the path itself when it is not one of the study's four (``cohort.paths``, a dataset's own)
+    route: SampledPath | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def sampled(self) -> SampledPath:
+        if self.route is not None:
+            return self.route
+        if self.path not in SAMPLED:
+            raise ValueError(f"path {self.path!r} is not one of the study's four ({', '.join(SAMPLED)}) "
+                             "and the trial does not carry its segments")
+        return SAMPLED[self.path]
 
 
 def _dead_sat(f: np.ndarray, dead: np.ndarray, sat: np.ndarray) -> np.ndarray:
@@ -93,7 +104,7 @@ class Leader:
         n = len(specs)
         self.dt, self.ramp_s, self.curve_slowdown, self.stop_decel = dt, ramp_s, curve_slowdown, stop_decel
         self.rows = np.arange(n)
-        paths = [SAMPLED[s.path] for s in specs]
+        paths = [s.sampled for s in specs]
         self.length = np.array([p.length for p in paths])
         self.vc = np.array([s.cruise_speed for s in specs])
         self.drift_phase = np.array([s.drift_phase for s in specs])

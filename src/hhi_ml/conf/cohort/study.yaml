@@ -8,3 +8,10 @@ max_gap_samples: 20      # motion-capture dropouts up to this length are interpo
 # handle's motion-capture noise and gaps from a stream of its own: every other column is the same
 # with it off (Q2's dead time needs it; false gives the handle-only dataset).
 follower_tracking: true
+# The paths walked, each once per block in a shuffled order: null = the study's four
+# (src/hhi_ml/sim/paths.py STUDY_PATHS), or a mapping name → segments, each [line, length_m] or
+# [arc, radius_m, angle_deg] with the angle positive to the left, e.g.
+#   cohort.paths='{u_turn: [[line, 3.0], [arc, 1.0, 180], [line, 3.0]]}'
+# Every path starts at the origin heading +X and must be at least 6.5 m long (docs/simulator.md).
+# The participants depend on the seed alone: the same seed with other paths gives the same people.
+paths: null
