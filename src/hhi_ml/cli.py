@@ -28,11 +28,14 @@ VERBS = {
     "serve": "a stored decoder live: a force sensor (source=netft|udp|replay|lsl) in, safe robot commands out (docs/serve.md)",
     "retrain": "train, check and promote decoders of participants whose data are new or changed (cron-safe; JSON summary)",
     "registry": "list|promote|rollback participant=P [version=N]: the production decoder-<participant> versions",
+    "loop-train": "train a decoder in the loop behind the participant's simulated leader, labelled by the expert (DAgger rounds)",
 }
 # Verbs whose first word is an action (`hhi-ml registry list`): it becomes `action=<word>`.
 ACTION_VERBS = {"registry": ("list", "promote", "rollback")}
 # A verb whose module name is not the verb (`import` is a Python keyword).
-MODULES = {"import": "import_"}
+MODULES = {"import": "import_", "loop-train": "loop_train"}
+# A verb whose config is not conf/<verb>.yaml (a Python-style name for a hyphenated verb).
+CONFIGS = {"loop-train": "loop_train"}
 # Verbs that take a *stored* decoder: there `model=` names it (conf/model/ is the group of
 # untrained models, which Hydra would otherwise try to load).
 STORED_MODEL_VERBS = ("eval", "predict", "playback", "serve")
@@ -69,7 +72,7 @@ def composition_error(verb: str, args: list[str]) -> str | None:
     from hhi_ml.config import compose
 
     try:
-        compose(verb, args)
+        compose(CONFIGS.get(verb, verb), args)
     except Exception as exc:  # Hydra's composition and override-grammar errors
         lines = str(exc).strip().splitlines()
         options = [line.strip() for line in lines if line.startswith("\t") and "provider=" not in line]
@@ -115,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
             raise SystemExit(2) from None
 
     sys.argv = [f"hhi-ml {verb}", *args]
-    hydra.main(config_path=str(CONF_DIR), config_name=verb, version_base="1.3")(task)()
+    hydra.main(config_path=str(CONF_DIR), config_name=CONFIGS.get(verb, verb), version_base="1.3")(task)()
 
 
 if __name__ == "__main__":
