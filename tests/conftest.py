@@ -24,20 +24,10 @@ def tiny_dataset(tiny_cohort, tmp_path):
 @pytest.fixture(scope="session")
 def labelled_dataset(tiny_cohort, tmp_path_factory):
     """The tiny cohort on disk, labelled with the default robot (shared: do not modify)."""
-    from hhi_ml.commands.label import labelling_options
-    from hhi_ml.config import compose
-    from hhi_ml.dataset.io import read_manifest, update_dataset
-    from hhi_ml.dataset.schema import BASE, LABELS
-    from hhi_ml.robot.labelling import label_frame
+    from cohorts import write_labelled
 
     manifest, frames = tiny_cohort
-    directory = write_dataset(tmp_path_factory.mktemp("labelled") / "ds", manifest, frames)
-    options = labelling_options(compose("label").robot)
-    labelled = {pid: label_frame(frame, **options)[0] for pid, frame in frames.items()}
-    manifest = read_manifest(directory)
-    manifest.labelled = True
-    update_dataset(directory, manifest, labelled, required=BASE + LABELS)
-    return directory
+    return write_labelled(tmp_path_factory.mktemp("labelled") / "ds", manifest, frames)
 
 
 @pytest.fixture()

@@ -9,7 +9,7 @@ import pytest
 from hhi_ml.errors import HhiError
 from hhi_ml.looptrain.aggregate import ROLLOUT_TRIAL_BASE, Aggregate, RolloutSet
 from hhi_ml.looptrain.expert import Expert, ExpertOptions, expert_options
-from hhi_ml.looptrain.options import loop_options
+from hhi_ml.looptrain.options import KEYS, loop_options
 from hhi_ml.looptrain.rollout import MixedFollower, Mixing
 from hhi_ml.looptrain.rounds import check_rollout_trials
 from hhi_ml.models.windows import Windows
@@ -178,12 +178,26 @@ def test_a_held_out_trial_rolled_out_is_refused():
 ])
 def test_a_bad_loop_key_is_one_line_naming_it(section, message):
     with pytest.raises(HhiError) as err:
-        loop_options(section)
+        loop_options({**_defaults(), **section})
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+def _defaults() -> dict:
+    """The loop section as conf/loop_train.yaml gives it: the one place of its defaults."""
+    from hhi_ml.config import compose, to_primitive
+
+    return to_primitive(compose("loop_train").loop)
+
+
+def test_every_loop_key_comes_from_the_yaml_and_a_missing_one_is_named():
+    assert set(_defaults()) == set(KEYS)
+    loop_options(_defaults())
+    with pytest.raises(HhiError, match=r"^loop.beta: missing"):
+        loop_options({k: v for k, v in _defaults().items() if k != "beta"})
+
+
 def test_the_mixing_schedule_decays_over_rounds():
-    opts = loop_options({"beta": 0.8, "beta_decay": 0.5, "noise_v": 0.1, "noise_decay": 0.5})
+    opts = loop_options({**_defaults(), "beta": 0.8, "beta_decay": 0.5, "noise_v": 0.1, "noise_decay": 0.5})
     assert [opts.mixing(r).beta for r in (1, 2, 3)] == pytest.approx([0.8, 0.4, 0.2])
     assert [opts.mixing(r).noise_v for r in (1, 2, 3)] == pytest.approx([0.1, 0.05, 0.025])
     seeds = {opts.leader_seed(r, 0) for r in (1, 2, 3)}

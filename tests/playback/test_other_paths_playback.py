@@ -13,19 +13,11 @@ HOOK = {"hook": [["line", 2.0], ["arc", 1.5, 120], ["line", 2.0]]}  # a turn bey
 def _cohort(directory, seed: int, paths=None):
     """One participant, one block of ``paths`` (one trial each; the study's four if None), written and
     labelled at ``directory``."""
-    from hhi_ml.dataset.io import read_manifest, update_dataset, write_dataset
-    from hhi_ml.dataset.schema import BASE, LABELS
-    from hhi_ml.robot.labelling import label_frame, labelling_options
+    from cohorts import write_labelled
     from hhi_ml.sim.cohort import simulate_cohort
 
     manifest, frames = simulate_cohort(participants=1, blocks=1, seed=seed, **({"paths": paths} if paths else {}))
-    directory = write_dataset(directory, manifest, frames)
-    options = labelling_options(compose("label").robot)
-    labelled = {pid: label_frame(frame, **options)[0] for pid, frame in frames.items()}
-    manifest = read_manifest(directory)
-    manifest.labelled = True
-    update_dataset(directory, manifest, labelled, required=BASE + LABELS)
-    return directory
+    return write_labelled(directory, manifest, frames)
 
 
 @pytest.fixture(scope="module")

@@ -8,27 +8,25 @@ from dataclasses import dataclass
 from hhi_ml.errors import HhiError
 from hhi_ml.looptrain.rollout import Mixing
 
-KEYS = ("rounds", "beta", "beta_decay", "noise_v", "noise_omega", "noise_tau_s", "noise_decay", "takeover_m",
-        "release_m", "rollouts_per_trial", "sample_stride", "val_share", "warm_start", "keep_recorded", "seed")
-
-
 @dataclass(frozen=True)
 class LoopOptions:
-    rounds: int = 3
-    beta: float = 0.5
-    beta_decay: float = 0.5
-    noise_v: float = 0.05
-    noise_omega: float = 0.2
-    noise_tau_s: float = 0.5
-    noise_decay: float = 1.0
-    takeover_m: float = 0.6
-    release_m: float = 0.3
-    rollouts_per_trial: int = 1
-    sample_stride: int = 4
-    val_share: float = 0.2
-    warm_start: bool = True
-    keep_recorded: bool = True
-    seed: int = 1000
+    """The ``loop:`` section; its defaults live in conf/loop_train.yaml alone (one place for each)."""
+
+    rounds: int
+    beta: float
+    beta_decay: float
+    noise_v: float
+    noise_omega: float
+    noise_tau_s: float
+    noise_decay: float
+    takeover_m: float
+    release_m: float
+    rollouts_per_trial: int
+    sample_stride: int
+    val_share: float
+    warm_start: bool
+    keep_recorded: bool
+    seed: int
 
     def mixing(self, round_: int) -> Mixing:
         """Round ``round_`` (1, 2, …): β = beta · beta_decay^(round − 1), the noise likewise."""
@@ -42,12 +40,18 @@ class LoopOptions:
         return self.seed + round_ * max(1, self.rollouts_per_trial) + rollout
 
 
+KEYS = tuple(LoopOptions.__dataclass_fields__)
+
+
 def loop_options(section: dict) -> LoopOptions:
     """LoopOptions from the ``loop`` config section; a bad key or value is one line naming it."""
     section = dict(section)
     unknown = [k for k in section if k not in KEYS]
     if unknown:
         raise HhiError(f"loop.{unknown[0]}: unknown key (expected one of {', '.join(KEYS)})")
+    missing = [k for k in KEYS if k not in section]
+    if missing:
+        raise HhiError(f"loop.{missing[0]}: missing (conf/loop_train.yaml gives every loop key a value)")
     try:
         opts = LoopOptions(**{k: _cast(k, v) for k, v in section.items()})
     except (TypeError, ValueError) as exc:
@@ -72,8 +76,11 @@ def loop_options(section: dict) -> LoopOptions:
     return opts
 
 
+_TYPES = {"int": int, "float": float, "bool": bool}  # the annotations, as strings (postponed evaluation)
+
+
 def _cast(key: str, value):
-    kind = type(getattr(LoopOptions, key))
+    kind = _TYPES[LoopOptions.__dataclass_fields__[key].type]
     try:
         return _typed(kind, key, value)
     except (TypeError, ValueError) as exc:
