@@ -12,6 +12,9 @@ defaults:
   - robot: dr12
   - shaper: default
   - backend: kinematic
+  - measures: default
+  - closed_loop: default
+  - admittance: default
   - model@admittance.model: admittance
   - hydra: default
   - _self_
@@ -40,25 +43,8 @@ loop:
                          # force but 2–3× the time, docs/playback.md); closed-form ones (ridge, admittance) are refitted
   keep_recorded: true    # aggregate the recorded training trials too (false: only the expert's labels of rollouts)
   seed: 1000             # leader seeds of the rollouts: seed + round·rollouts_per_trial + rollout (≠ the playback's)
-# The closed loop, as hhi-ml playback's (conf/playback.yaml): the held-out trials' measures every round
+# The closed loop: conf/measures, conf/closed_loop, conf/admittance, as hhi-ml playback composes them
 playback_seed: 0         # the held-out trials' leaders and sensor noise: playback's `seed` (same numbers as trials=test)
-measures:                # src/hhi_ml/playback/measures.py
-  arc_points: 200        # stations of arc fraction for curvature and heading
-  smooth_m: 0.5          # m: Gaussian σ along the path (removes the gait's sway, keeps the turns)
-  trim_m: 0.3            # m left out at both ends (starting and stopping)
-  segment_m: 1.0         # m of the human path per heading-change segment
-  straight_deg: 10.0     # a segment turning less than this is straight
-  dtw_window_s: 1.0      # Sakoe-Chiba band of the speed DTW
-  oscillation_hz: 0.5    # turn-rate power above this counts as oscillation
-  max_lag_s: 1.5         # longest follower lag searched
-closed_loop:
-  references: [human, admittance]   # measured once on the held-out trials, beside every round
-  settle_s: 1.0          # s the leader stands at the end before the trial counts as completed
-  max_stretch_m: 0.8     # m of arm stretch beyond which the leader lets go
-admittance:              # the admittance reference: M, D, J, D_theta fitted by admittance.model on the training trials
-  deadband_n: 1.0        # N on the forward force
-  deadband_nm: 0.02      # N*m on the yaw torque
-  lowpass_hz: 2.0        # first-order low-pass on the wrench
 hydra:
   job:
     name: loop_train
