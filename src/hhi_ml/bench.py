@@ -343,6 +343,218 @@ def bench_playback():
     print(f"playback world: the leader's {track['time'][-1]:.1f} s walk precomputed at the integration step in {world:.2f} s")
 
 
+@benchmark
+def bench_loop_train():
+    """``hhi-ml loop-train`` of P01 (gru, the default rounds, kinematic) on the default cohort, beside one
+    ordinary ``hhi-ml train`` of the same model, participant and data keys; target ≤ 5 min on 2 cores."""
+    import json
+
+    from hhi_ml.cli import startup
+    from hhi_ml.commands import loop_train, train
+    from hhi_ml.config import compose
+
+    startup()  # the command line's quiet MLflow and Lightning: the figures, not their banners
+    directory = _default_dataset()
+    with tempfile.TemporaryDirectory() as tmp:
+        store = [f"tracking.uri=sqlite:///{tmp}/mlflow.db", f"tracking.artifacts={tmp}/artifacts"]
+        common = [f"dataset.dir={directory}", "data.participant=P01", "model=gru", *store]
+        looped = compose("loop_train", [*common, "backend=kinematic", f"out={tmp}/loop"])
+        window = f"data.window={str(bool(looped.data.window)).lower()}"  # the loop's data keys, for a like comparison
+        started = time.perf_counter()
+        train.run(compose("train", [*common, window]))
+        train_s = time.perf_counter() - started
+        started = time.perf_counter()
+        loop_train.run(looped)
+        loop_s = time.perf_counter() - started
+        result = json.loads((Path(tmp) / "loop" / "loop_train.json").read_text())
+    for row in result["rounds"]:
+        print(f"loop_train round {row['round']}: {row['samples']} samples, held-out R² v {row['r2_v']:.3f} "
+              f"ω {row['r2_omega']:.3f}; closed loop completed {row['completed_fraction']:.2f}, rms force "
+              f"{row['rms_force_n']:.1f} N, lag {_fmt(row['lag_ms'], '.0f')} ms, curvature r "
+              f"{_fmt(row['curvature_corr'], '.2f')}")
+    refs = result["references"]
+    print("loop_train references: " + "; ".join(
+        f"{k} completed {v['completed_fraction']:.2f}, rms force {v['rms_force_n']:.1f} N" for k, v in refs.items()))
+    print(f"loop_train: P01 gru, {len(result['rounds']) - 1} rounds, kinematic: {loop_s:.0f} s (target ≤ 300 s); one "
+          f"hhi-ml train of the same ({window}): {train_s:.0f} s")
+
+
+def _fmt(value, spec: str) -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
+# Paths no decoder trained on (docs/simulator.md "Other paths"): a 120° hook and a U-turn, both > 6.5 m
+UNSEEN_PATHS = "{hook: [[line, 2.0], [arc, 1.5, 120], [line, 2.0]], u_turn: [[line, 3.0], [arc, 1.2, 180], [line, 3.5]]}"
+CASES = ("own leader", "new leader", "unseen paths")
+
+
+@benchmark
+def bench_loop_targets():
+    """Issue 20's targets on held-out trials of a cohort of another seed: per backend, model and participant,
+    ``hhi-ml loop-train`` (its round 0 is the behaviour-cloned decoder), then ``hhi-ml playback … trials=test``
+    of both decoders behind their own leader, the next participant's (``closed_loop.new_leader``) and on the
+    same participants' walks of unseen paths (a 120° hook, a U-turn), beside the admittance and the simulated
+    human; a table per backend and a verdict per target. Options by environment: ``HHI_ML_BENCH_TARGETS_SEED``
+    (5), ``_PARTICIPANTS`` (all of the cohort), ``_BACKENDS`` (kinematic,mujoco), ``_MODELS`` (gru; causal too),
+    ``_DIR`` (a bench directory to keep, and to resume in: datasets and finished loop-trains are reused)."""
+    import os
+
+    from hhi_ml.cli import startup
+    from hhi_ml.dataset.io import read_manifest
+
+    def option(key, default):
+        return [v for v in os.environ.get(f"HHI_ML_BENCH_TARGETS_{key}", default).split(",") if v]
+
+    startup()
+    started = time.perf_counter()
+    seed = int(option("SEED", "5")[0])
+    root = Path(os.environ.get("HHI_ML_BENCH_TARGETS_DIR") or tempfile.mkdtemp(prefix="hhi-bench-targets-"))
+    datasets = {"own": _labelled_cohort(root / f"seed{seed}", seed),
+                "unseen": _labelled_cohort(root / f"seed{seed}-unseen", seed, f"cohort.paths={UNSEEN_PATHS}")}
+    cohort = sorted(read_manifest(datasets["own"]).participants)
+    participants = option("PARTICIPANTS", ",".join(cohort))
+    print(f"loop_targets: cohort seed {seed} ({len(cohort)} participants) in {root}; datasets ready after "
+          f"{time.perf_counter() - started:.0f} s")
+    verdicts: dict = {}
+    for backend in option("BACKENDS", "kinematic,mujoco"):
+        rows = []
+        for model in option("MODELS", "gru"):
+            for p in participants:
+                leader = cohort[(cohort.index(p) + 1) % len(cohort)]  # the next participant's leader
+                first = p not in {r["participant"] for r in rows}  # the references once per participant
+                rows += _loop_and_play(root, datasets, p, leader, model, backend, references=first)
+        for target, status in _print_targets(backend, rows).items():
+            verdicts.setdefault(target, {})[backend] = status
+    for target, by in verdicts.items():  # "on both robots": every backend run must pass
+        status = "FAIL" if "FAIL" in by.values() else " / ".join(dict.fromkeys(by.values()))
+        print(f"target {target} on {' and '.join(by)}: {status}")
+    print(f"loop_targets: wall time {time.perf_counter() - started:.0f} s on {os.cpu_count()} cores "
+          f"(load {os.getloadavg()[0]:.1f})")
+
+
+def _labelled_cohort(directory: Path, seed: int, *overrides: str) -> Path:
+    """A simulated cohort, labelled, in ``directory`` (reused if it is already there and labelled)."""
+    from hhi_ml.commands import label, simulate
+    from hhi_ml.config import compose
+    from hhi_ml.dataset.io import read_manifest
+
+    if not ((directory / "dataset.json").is_file() and read_manifest(directory).labelled):
+        simulate.run(compose("simulate", [f"dataset.dir={directory}", f"seed={seed}", *overrides]))
+        label.run(compose("label", [f"dataset.dir={directory}"]))
+    return directory
+
+
+def _loop_and_play(root: Path, datasets: dict, participant: str, leader: str, model: str, backend: str,
+                   references: bool) -> list[dict]:
+    """One participant's rows: the behaviour-cloned (round 0) and loop-trained decoders in every case, and the
+    admittance and human references where playback measures them (not behind a new leader: there playback runs
+    neither reference, so no force ratio and no resemblance measure such as curvature r)."""
+    import json
+
+    from hhi_ml.commands import loop_train, playback
+    from hhi_ml.config import compose
+
+    store = [f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifacts={root}/artifacts"]
+    common = [f"data.participant={participant}", f"backend={backend}", *store]
+    out = root / "loop" / f"{participant}-{model}-{backend}"
+    started = time.perf_counter()
+    if not (out / "loop_train.json").is_file():  # a resumed bench keeps the loop-trains it finished
+        loop_train.run(compose("loop_train", [f"dataset.dir={datasets['own']}", f"model={model}", *common, f"out={out}"]))
+    loop = json.loads((out / "loop_train.json").read_text())
+    trained_s = time.perf_counter() - started
+    rows = []
+    for follower, r in (("bc", loop["rounds"][0]), ("loop", loop["rounds"][-1])):
+        # the references once (the same loop for both decoders); the human always: curvature r is measured against it
+        refs = references and follower == "loop"
+        offline = {"r2_v": r["r2_v"], "r2_omega": r["r2_omega"]}
+        for name, extra in (("own", [f"closed_loop.new_leader=[{leader}]"]), ("unseen", [])):
+            o = root / "play" / f"{participant}-{model}-{backend}-{follower}-{name}"
+            playback.run(compose("playback", [
+                f"model_uri=runs:/{r['run_id']}/decoder", f"dataset.dir={datasets[name]}", *common,
+                "mode=closed_loop", "trials=test", "seed=0", "figures=0", f"out={o}", *extra,
+                f"closed_loop.references={'[human, admittance]' if refs else '[human]'}"]))
+            result = json.loads((o / "playback.json").read_text())
+            case = "own leader" if name == "own" else "unseen paths"
+            rows.append({**result["summary"], **offline, "participant": participant, "follower": f"{model} {follower}",
+                         "case": case})
+            if name == "own":
+                rows.append({**result["cases"]["new_leader"][leader]["summary"], **offline, "participant": participant,
+                             "follower": f"{model} {follower}", "case": f"new leader ({leader})"})
+            for ref, summary in (result["summary"]["references"].items() if refs else ()):
+                rows.append({**summary, "participant": participant, "follower": ref, "case": case})
+    print(f"loop_targets {participant} {model} {backend}: loop-train {loop.get('seconds', trained_s):.0f} s "
+          f"({len(loop['rounds']) - 1} rounds), playbacks {time.perf_counter() - started - trained_s:.0f} s")
+    return rows
+
+
+def _print_targets(backend: str, rows: list[dict]) -> dict:
+    """The table of one backend (markdown) and issue 20's verdicts for its loop-trained decoders
+    ({target: PASS | FAIL | not measured})."""
+    print(f"\nloop_targets, {backend}: held-out trials (trials=test), medians over trials; R² offline on the "
+          f"held-out recorded trials\n")
+    print("| participant | follower | case | completed | RMS force N | lag ms | curvature r | R² v | R² ω |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    order = list(dict.fromkeys(r["participant"] for r in rows))
+    rank = {"bc": 0, "loop": 1, "admittance": 2, "human": 3}  # "gru bc", "gru loop", then the references
+
+    def place(r):
+        case = next(i for i, c in enumerate(CASES) if r["case"].startswith(c))
+        return order.index(r["participant"]), case, rank[r["follower"].split()[-1]], r["follower"]
+
+    rows = sorted(rows, key=place)
+    for r in rows:
+        done = f"{r.get('completed', 0)}/{r['trials']} ({_fmt(r.get('completed_fraction'), '.2f')})"
+        print(f"| {r['participant']} | {r['follower']} | {r['case']} | {done} | {_fmt(r.get('rms_force_n'), '.1f')} | "
+              f"{_fmt(r.get('lag_ms'), '.0f')} | {_fmt(r.get('curvature_corr'), '.2f')} | "
+              f"{_fmt(r.get('r2_v'), '.3f')} | {_fmt(r.get('r2_omega'), '.3f')} |")
+    ref = {(r["participant"], r["case"], r["follower"]): r for r in rows}
+    looped = [r for r in rows if r["follower"].endswith(" loop")]
+
+    statuses = {}
+
+    def verdict(target, checks):  # checks: (where, shown value, met? — None: not measured there)
+        missed = [f"{w} {v}" for w, v, ok in checks if ok is False]
+        unmeasured = [w for w, _, ok in checks if ok is None]
+        if missed:
+            status = "FAIL"
+        elif len(unmeasured) == len(checks):
+            status = "not measured"
+        else:
+            status = "PASS where measured" if unmeasured else "PASS"
+        statuses[target] = status
+        notes = ([f"missed: {'; '.join(missed)}"] if missed else []) + ([f"not measured: {'; '.join(unmeasured)}"]
+                                                                      if unmeasured else [])
+        print(f"target {target} ({backend}): {status}" + (f" ({' | '.join(notes)})" if notes else ""))
+
+    def met(value, test):
+        return None if value is None else bool(test(value))
+
+    def where(r):
+        return f"{r['participant']} {r['follower']} {r['case']}"
+
+    print()
+    for case, floor in (("own leader", 0.95), ("new leader", 0.90), ("unseen paths", 0.90)):
+        verdict(f"{case} completed ≥ {floor:.0%}",
+                [(where(r), _fmt(r.get("completed_fraction"), ".2f"), met(r.get("completed_fraction"), lambda v: v >= floor))
+                 for r in looped if r["case"].startswith(case)])
+    force = []
+    for r in looped:
+        human = ref.get((r["participant"], r["case"], "human"), {}).get("rms_force_n")
+        adm = ref.get((r["participant"], r["case"], "admittance"), {}).get("rms_force_n")
+        if r["case"].startswith("new leader"):
+            continue  # playback has no references behind a new leader
+        f = r.get("rms_force_n")
+        ok = None if None in (f, human, adm) else f <= 1.25 * human and f < adm
+        force.append((where(r), f"{_fmt(f, '.1f')} N vs human {_fmt(human, '.1f')}, admittance {_fmt(adm, '.1f')}", ok))
+    verdict("median RMS force ≤ 1.25 × human's and < admittance's (own leader, unseen paths)", force)
+    verdict("lag ≤ 300 ms (every case)",
+            [(where(r), _fmt(r.get("lag_ms"), ".0f"), met(r.get("lag_ms"), lambda v: v <= 300)) for r in looped])
+    verdict("curvature r ≥ 0.8 (every case)",
+            [(where(r), _fmt(r.get("curvature_corr"), ".2f"), met(r.get("curvature_corr"), lambda v: v >= 0.8))
+             for r in looped])
+    return statuses
+
+
 def _missed_in_stalls(record_dir, probes: list[dict]) -> dict:
     """A session's missed deadlines, and how many of them fell in a stall of one of the machine's CPUs
     (the stall probes', live/stall_probe.py). A missed command's interval runs from the newest sample
