@@ -181,8 +181,9 @@ def prepare_job(cfg: DictConfig) -> Prepared:
     # who the participant is (a simulated one's parameters, hashed): playback on another dataset
     # of the same participant checks it (playback/participant.py)
     truth = dm.manifest.participants.get(str(dm.participant), {}).get("truth")
-    if truth_digest(truth) is not None:
-        decoder.provenance.update(participant_truth=truth_digest(truth),
+    digest = truth_digest(truth)
+    if digest is not None:
+        decoder.provenance.update(participant_truth=digest,
                                   trials_truth=trial_identities(truth, dm.manifest.provenance.get("paths")))
     return Prepared(cfg, options, figures, dm, decoder, warm)
 

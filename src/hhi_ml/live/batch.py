@@ -22,6 +22,11 @@ HEALTHY, WARNING, FAULT = 0, 1, 2  # per-sample status codes (a Net F/T's status
 RESTART = -1
 
 
+def gap_of(step: int) -> int:
+    """A tracker's step (1 + samples lost, or RESTART) → the sample's ``gap``."""
+    return RESTART if step == RESTART else step - 1
+
+
 @dataclass
 class Batch:
     """``n`` samples, oldest first."""

@@ -44,6 +44,7 @@ def decoder_uri(cfg: dict) -> str:
 
 def make_source(src: dict, clock: Clock, participant: str | None, decoder):
     kind = src.get("kind")
+    tolerance = float(src.get("rate_tolerance", 0.05))  # |measured / configured rate − 1| refused beyond this
     if kind == "netft":
         from hhi_ml.live.netft import (NetFTSource, calibration_port, config_calibration, read_calibration_tcp,
                                        read_calibration_xml)
@@ -61,12 +62,12 @@ def make_source(src: dict, clock: Clock, participant: str | None, decoder):
         return NetFTSource(address, float(src["rate_hz"]), cal, src.get("channels") or list(CHANNELS), clock,
                            start_attempts=int(src.get("start_attempts", 5)),
                            retry_s=float(src.get("retry_ms", 100)) / 1000, bias_on_start=bool(src.get("bias_on_start")),
-                           rate_tolerance=float(src.get("rate_tolerance", 0.05)))
+                           rate_tolerance=tolerance)
     if kind == "udp":
         from hhi_ml.live.sources import UdpJsonSource
 
         return UdpJsonSource(parse_address(src["address"], "source.address"), float(src["rate_hz"]), clock,
-                             rate_tolerance=float(src.get("rate_tolerance", 0.05)))
+                             rate_tolerance=tolerance)
     if kind == "replay":
         from hhi_ml.live.sources import ReplaySource
 
@@ -77,7 +78,7 @@ def make_source(src: dict, clock: Clock, participant: str | None, decoder):
 
         return LslSource.find(src.get("name"), src.get("type"), src.get("channels") or list(CHANNELS),
                               float(src.get("resolve_timeout_s", 5)), src.get("rate_hz"),
-                              rate_tolerance=float(src.get("rate_tolerance", 0.05)))
+                              rate_tolerance=tolerance)
     raise HhiError(f"source.kind={kind!r}: expected one of {', '.join(SOURCES)} (source=netft|udp|replay|lsl)")
 
 

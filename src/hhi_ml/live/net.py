@@ -67,9 +67,7 @@ class Clock:
     def __init__(self):
         self.offset = time.time() - time.monotonic()
 
-    def from_realtime(self, seconds: float, pair: tuple[float, float] | None = None) -> float:
-        if pair is None:
-            return seconds - self.offset
+    def from_realtime(self, seconds: float, pair: tuple[float, float]) -> float:
         wall, mono = pair
         return mono - max(0.0, wall - seconds)  # a stamp "from the future" (a step back) is taken as now
 

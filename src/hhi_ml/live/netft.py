@@ -27,7 +27,7 @@ import numpy as np
 from hhi_ml.errors import HhiError
 from hhi_ml.live import rdt
 from hhi_ml.live.arrival import ArrivalRate, measure
-from hhi_ml.live.batch import FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
+from hhi_ml.live.batch import gap_of, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
 from hhi_ml.live.net import Clock, Receiver, format_address
 
 _STATUS = {"healthy": HEALTHY, "warning": WARNING, "fault": FAULT}
@@ -195,7 +195,7 @@ class NetFTSource:
             if self._t0_index is None:
                 self._t0_index = self.tracker.index
             t_source = (self.tracker.index - self._t0_index) / self.rate_hz
-            rows.append((ft_seq, t_source, t_recv, kind, RESTART if step == RESTART else step - 1))
+            rows.append((ft_seq, t_source, t_recv, kind, gap_of(step)))
             counts.append(raw)
             self._last_record = t_recv
         if not rows:

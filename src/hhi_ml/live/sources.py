@@ -16,7 +16,7 @@ import pandas as pd
 
 from hhi_ml.errors import HhiError
 from hhi_ml.live.arrival import ArrivalRate, measure
-from hhi_ml.live.batch import CHANNELS, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
+from hhi_ml.live.batch import CHANNELS, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, gap_of, place
 from hhi_ml.live.net import Clock, Receiver, json_object, udp_bound
 from hhi_ml.live.rdt import classify_status
 from hhi_ml.live.sequence import SourceTime, StreamTracker, stamp_step
@@ -138,7 +138,7 @@ class UdpJsonSource:
             if sample.status != HEALTHY:
                 self.counts["warnings" if sample.status == WARNING else "faults"] += 1
             rows.append((self.tracker.index if sample.seq is None else sample.seq, self._time(sample.t, step == RESTART),
-                         t_recv, sample.status, RESTART if step == RESTART else step - 1))
+                         t_recv, sample.status, gap_of(step)))
             values.append(sample.values)
         return Batch.of(rows, np.asarray(values, dtype=np.float64)) if rows else Batch.empty()
 
@@ -310,7 +310,7 @@ class LslSource:
             measure(self.arrival, now, step)
             keep.append(j)
             rows.append((self.tracker.index, self._time(t, step == RESTART), now, HEALTHY,
-                         RESTART if step == RESTART else step - 1))
+                         gap_of(step)))
         if not rows:
             return Batch.empty()
         values = np.asarray(chunk, dtype=np.float64)[keep]

@@ -52,8 +52,7 @@ class MixedFollower:
         self.reset()
 
     def reset(self) -> None:
-        if self.decoder is not None:
-            self.decoder.reset()
+        self.decoder.reset()
         self.noise = np.zeros(2)
         self.taken_over = False
         self.wrench, self.labels, self.expert_share = [], [], []
@@ -62,8 +61,8 @@ class MixedFollower:
         label = self.expert.label(state.pose, k)
         self.wrench.append(np.array(wrench, float))
         self.labels.append(label)
-        decoded = self.decoder.command(wrench, state, k) if self.decoder is not None else label
-        beta = 1.0 if self.decoder is None or not self.decoder.ready else self.mix.beta
+        decoded = self.decoder.command(wrench, state, k)
+        beta = 1.0 if not self.decoder.ready else self.mix.beta
         if self._stretched(state, k):
             beta = 1.0
         self.expert_share.append(beta)

@@ -94,11 +94,13 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
     unknown = [r for r in references if r not in REFERENCES]
     if unknown:
         raise HhiError(f"closed_loop.references: unknown {', '.join(unknown)} (expected {', '.join(REFERENCES)})")
-    chosen = chosen_trials(decoder, dataset_dir, frame, participant, trials, manifest)
+    # another dataset of the decoder's own participant: "test" = every trial it never saw (asked once:
+    # it hashes the truth and may read the decoder's training manifest)
+    unseen = session.unseen_trials(decoder, dataset_dir, manifest, participant)
+    chosen = session.select_trials(frame, trials, unseen) if unseen is not None else \
+        chosen_trials(decoder, dataset_dir, frame, participant, trials)
     result = {"participant": participant, "mode": mode, "backend": setup.backend, "decoder": describe_decoder(decoder, uri),
-              "trials_played": [f"{b}-{t}" for b, t in chosen],
-              # another dataset of the decoder's own participant: "test" = every trial it never saw
-              "unseen_dataset": session.unseen_trials(decoder, dataset_dir, manifest, participant) is not None}
+              "trials_played": [f"{b}-{t}" for b, t in chosen], "unseen_dataset": unseen is not None}
     figures = {}
     if mode == "open_loop":
         out = session.open_loop(decoder, frame, chosen, setup)
