@@ -383,8 +383,6 @@ def _fmt(value, spec: str) -> str:
     return "n/a" if value is None else format(value, spec)
 
 
-# Paths no decoder trained on (docs/simulator.md "Other paths"): a 120° hook and a U-turn, both > 6.5 m
-UNSEEN_PATHS = "{hook: [[line, 2.0], [arc, 1.5, 120], [line, 2.0]], u_turn: [[line, 3.0], [arc, 1.2, 180], [line, 3.5]]}"
 CASES = ("own leader", "new leader", "unseen paths")
 
 
@@ -400,6 +398,7 @@ def bench_loop_targets():
     import os
 
     from hhi_ml.cli import startup
+    from hhi_ml.config import compose, override, to_primitive
     from hhi_ml.dataset.io import read_manifest
 
     def option(key, default):
@@ -409,8 +408,10 @@ def bench_loop_targets():
     started = time.perf_counter()
     seed = int(option("SEED", "5")[0])
     root = Path(os.environ.get("HHI_ML_BENCH_TARGETS_DIR") or tempfile.mkdtemp(prefix="hhi-bench-targets-"))
+    # the paths no decoder trained on: the study's Q3's (conf/profile/quick.yaml: a 120° hook, a U-turn)
+    unseen = override("cohort.paths", to_primitive(compose("study").study.q3.unseen_paths))
     datasets = {"own": _labelled_cohort(root / f"seed{seed}", seed),
-                "unseen": _labelled_cohort(root / f"seed{seed}-unseen", seed, f"cohort.paths={UNSEEN_PATHS}")}
+                "unseen": _labelled_cohort(root / f"seed{seed}-unseen", seed, unseen)}
     cohort = sorted(read_manifest(datasets["own"]).participants)
     participants = option("PARTICIPANTS", ",".join(cohort))
     print(f"loop_targets: cohort seed {seed} ({len(cohort)} participants) in {root}; datasets ready after "
@@ -447,8 +448,7 @@ def _labelled_cohort(directory: Path, seed: int, *overrides: str) -> Path:
 def _loop_and_play(root: Path, datasets: dict, participant: str, leader: str, model: str, backend: str,
                    references: bool) -> list[dict]:
     """One participant's rows: the behaviour-cloned (round 0) and loop-trained decoders in every case, and the
-    admittance and human references where playback measures them (not behind a new leader: there playback runs
-    neither reference, so no force ratio and no resemblance measure such as curvature r)."""
+    admittance and human references in the same loops (behind the new leader too)."""
     import json
 
     from hhi_ml.commands import loop_train, playback
@@ -477,11 +477,15 @@ def _loop_and_play(root: Path, datasets: dict, participant: str, leader: str, mo
             case = "own leader" if name == "own" else "unseen paths"
             rows.append({**result["summary"], **offline, "participant": participant, "follower": f"{model} {follower}",
                          "case": case})
-            if name == "own":
-                rows.append({**result["cases"]["new_leader"][leader]["summary"], **offline, "participant": participant,
-                             "follower": f"{model} {follower}", "case": f"new leader ({leader})"})
             for ref, summary in (result["summary"]["references"].items() if refs else ()):
                 rows.append({**summary, "participant": participant, "follower": ref, "case": case})
+            if name == "own":
+                behind = result["cases"]["new_leader"][leader]["summary"]
+                case = f"new leader ({leader})"
+                rows.append({**behind, **offline, "participant": participant, "follower": f"{model} {follower}",
+                             "case": case})
+                for ref, summary in (behind["references"].items() if refs else ()):
+                    rows.append({**summary, "participant": participant, "follower": ref, "case": case})
     print(f"loop_targets {participant} {model} {backend}: loop-train {loop.get('seconds', trained_s):.0f} s "
           f"({len(loop['rounds']) - 1} rounds), playbacks {time.perf_counter() - started - trained_s:.0f} s")
     return rows
@@ -541,12 +545,10 @@ def _print_targets(backend: str, rows: list[dict]) -> dict:
     for r in looped:
         human = ref.get((r["participant"], r["case"], "human"), {}).get("rms_force_n")
         adm = ref.get((r["participant"], r["case"], "admittance"), {}).get("rms_force_n")
-        if r["case"].startswith("new leader"):
-            continue  # playback has no references behind a new leader
         f = r.get("rms_force_n")
         ok = None if None in (f, human, adm) else f <= 1.25 * human and f < adm
         force.append((where(r), f"{_fmt(f, '.1f')} N vs human {_fmt(human, '.1f')}, admittance {_fmt(adm, '.1f')}", ok))
-    verdict("median RMS force ≤ 1.25 × human's and < admittance's (own leader, unseen paths)", force)
+    verdict("median RMS force ≤ 1.25 × human's and < admittance's (every case)", force)
     verdict("lag ≤ 300 ms (every case)",
             [(where(r), _fmt(r.get("lag_ms"), ".0f"), met(r.get("lag_ms"), lambda v: v <= 300)) for r in looped])
     verdict("curvature r ≥ 0.8 (every case)",

@@ -80,6 +80,11 @@ def test_closed_loop_has_the_references_and_the_other_cases(store, tmp_path):
     assert refs["human"]["rms_force_n"] < row["rms_force_n"] < result["published"]["partnered_stepping_force_n"][1]
     assert "rms_force_n" in refs["admittance"] and result["admittance"]["damping"] > 0
     assert set(result["cases"]["new_leader"]) == {"P02"} and set(result["cases"]["decoders"]) == {run_id}
+    # behind the new leader, the same references walk the same loop: a force ratio and curvature r are measured there
+    new = result["cases"]["new_leader"]["P02"]["summary"]
+    assert set(new["references"]) == {"human", "admittance"}
+    assert new["references"]["human"]["completed_fraction"] == 1.0 and new["curvature_corr"] is not None
+    assert new["references"]["human"]["rms_force_n"] != refs["human"]["rms_force_n"]  # another leader's arm and pace
     assert result["published"]["partnered_stepping_force_n"] == [10.0, 30.0]
 
 
@@ -102,7 +107,7 @@ def test_q3_answers_from_its_own_numbers(labelled_dataset, tmp_path):
                             f"tracking.artifacts={tmp_path}/artifacts", f"out={tmp_path}/out", "model=ridge",
                             "study.n_jobs=1", f"paths.root_dir={tmp_path}", "++study.q3.trials=1",
                             "++study.q3.backends=[kinematic]", "++study.q3.figures=1",
-                            "++study.q3.partners=0"])  # the other cases: tested on the command above
+                            "++study.q3.partners=0", "study.q3.loop_rounds=1"])  # the other cases: tested above
     ctx = StudyContext(cfg)
     try:
         section = q3.run(ctx)
@@ -118,3 +123,11 @@ def test_q3_answers_from_its_own_numbers(labelled_dataset, tmp_path):
     done = overall["decoder"]["completed"]
     assert f"({done} of 2 trials)" in md  # the sentence is written from this run's numbers
     assert all(f.stat().st_size > 1000 for f in section.figures) and len(section.figures) >= 3
+    # beside it, each participant's decoder trained in the loop (round 0 is behaviour cloning), on paths unseen too
+    looped = section.results["overall"]["loop/kinematic"]
+    assert looped["decoder"]["trials"] == 2 and looped["unseen paths"]["trials"] == 4  # 2 participants × 2 paths
+    assert looped["unseen paths: human"]["completed_fraction"] == 1.0
+    rounds = section.results["loop_training"]["kinematic"]["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and all(r["trials"] >= 2 for r in rounds)
+    assert f"round 1: {rounds[1]['completed']} of {rounds[1]['trials']} completed" in md
+    assert any(f.name == "q3_loop_kinematic_rounds.png" for f in section.figures)

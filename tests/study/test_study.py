@@ -21,7 +21,8 @@ from hhi_ml.errors import HhiError
 from hhi_ml.study.delay import pooled_r2
 
 SMALL = ["study.q2.coarse_ms=[0,100]", "study.q2.folds=2", "study.q1.adapt_seconds=[5,all]",
-         "study.q1.adapt_epochs=3", "model.max_epochs=4", "study.pairplot_points=300", "study.n_jobs=1"]
+         "study.q1.adapt_epochs=3", "model.max_epochs=4", "study.pairplot_points=300", "study.n_jobs=1",
+         "study.q3.loop_rounds=1"]
 
 
 FINISHED = ["experiment=all", "study.q2.coarse_ms=[0,104]"]  # 104 ms is 10 samples at 100 Hz: realised as 100 ms
@@ -62,6 +63,7 @@ def test_report_and_results_answer_every_question(finished_study, blocks_dataset
         assert heading in report
     assert report.count("**Answer.**") == 4
     assert "**Answer (playback" in report and "**Answer (in the loop" in report  # Q3, both parts
+    assert "**Answer (loop training, kinematic).**" in report and "loop-trained · unseen paths" in report
     assert "Table 4.2" in report and "Table 4.4" in report
     results = json.loads((root / "out" / "results.json").read_text())
     for p in ("P01", "P02"):
@@ -185,6 +187,7 @@ def test_a_finished_study_trains_nothing_again(finished_study, blocks_dataset):
     again = _study(blocks_dataset, root, root / "out", *FINISHED)
     assert again.returncode == 0, again.stdout + again.stderr
     assert "] 0 decoders trained" in again.stdout  # (the log line reads "[ … s] N decoders trained")
+    assert "2 participants × robots, 2 already done, training 0" in again.stdout  # Q3's loop trainings read back
     assert len(_children(root)[1]) == before
     second = json.loads((root / "out" / "results.json").read_text())
     assert second["q2"] == first["q2"] and second["q0"] == first["q0"]  # per-trial scores read back, same intervals

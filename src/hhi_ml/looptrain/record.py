@@ -17,14 +17,14 @@ from hhi_ml.looptrain.evaluate import MEASURES
 from hhi_ml.playback.session import json_safe
 
 ROUND_KEYS = ("round", "run_id", "samples", "r2_v", "r2_omega", *MEASURES)
+RESULT = "loop_train.json"  # the file in OUT and the parent run's artefact
 
 
-def open_parent(client, experiment_id: str, name: str, tags: dict) -> str:
+def open_parent(client, experiment_id: str, name: str, tags: dict, role: str) -> str:
     from hhi_ml.tracking.runs import git_commit
 
     run = client.create_run(experiment_id, run_name=name,
-                            tags={**{k: str(v) for k, v in tags.items()}, "role": "loop-train-parent",
-                                  "git_commit": git_commit()})
+                            tags={**{k: str(v) for k, v in tags.items()}, "role": role, "git_commit": git_commit()})
     return run.info.run_id
 
 
@@ -63,6 +63,6 @@ def result(participant: str, model: str, backend: str, rows: list, final_run_id:
 
 
 def write_result(out: Path, result: dict) -> Path:
-    target = Path(out) / "loop_train.json"
+    target = Path(out) / RESULT
     write_text_atomic(json.dumps(json_safe(result), indent=2, allow_nan=False), target)
     return target

@@ -29,13 +29,19 @@ NOT_TRAINING_CODE = ("sim", "importers", "robot", "study", "commands", "tuning",
                      "bench.py", "cli.py", "describe.py", "tables.py")
 
 
-def source_hash(root: str | Path) -> str:
-    """Content hash of the ``.py`` files under ``root`` that can change a trained decoder."""
+# A decoder trained in the loop also depends on the closed loop it was trained in: the simulated
+# leader and arm (sim), the robot and its expert (robot), the followers and measures (playback).
+NOT_LOOP_CODE = tuple(n for n in NOT_TRAINING_CODE if n not in ("sim", "robot", "playback"))
+
+
+def source_hash(root: str | Path, skip: tuple[str, ...] = NOT_TRAINING_CODE) -> str:
+    """Content hash of the ``.py`` files under ``root`` that can change a trained decoder
+    (every one but those under the top-level names of ``skip``)."""
     root = Path(root)
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
         relative = path.relative_to(root).as_posix()
-        if relative.split("/")[0] in NOT_TRAINING_CODE or "__pycache__" in relative:
+        if relative.split("/")[0] in skip or "__pycache__" in relative:
             continue
         digest.update(relative.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()[:12]
@@ -51,6 +57,14 @@ def code_version() -> str:
     import hhi_ml
 
     return f"{hhi_ml.__version__}+{source_hash(Path(hhi_ml.__file__).resolve().parent)}"
+
+
+@functools.lru_cache(maxsize=1)
+def loop_code_version() -> str:
+    """:func:`code_version` for a decoder trained in the loop (``looptrain``): the closed loop's code counts too."""
+    import hhi_ml
+
+    return f"{hhi_ml.__version__}+{source_hash(Path(hhi_ml.__file__).resolve().parent, NOT_LOOP_CODE)}"
 
 
 def _plain(value: Any) -> Any:

@@ -144,9 +144,16 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
         if leader_id == participant:
             raise HhiError(f"closed_loop.new_leader: {leader_id} is this participant; a new leader is someone else")
         lead = truth_of(manifest, leader_id)
-        o = session.closed_loop({"decoder": session.decoder_follower(decoder)},
-                                session.world_of(manifest, truth, lead, truth), chosen, setup, human=False)
-        cases["new_leader"][leader_id] = {"trials": o["rows"]["decoder"], "summary": session.summarize(o["rows"]["decoder"])}
+        # the references behind the new leader too (the simulated human and the admittance the
+        # decoder's own leader had): a force or curvature target is measured against the same loop
+        o = session.closed_loop({"decoder": session.decoder_follower(decoder),
+                                 **({"admittance": followers["admittance"]} if "admittance" in followers else {})},
+                                session.world_of(manifest, truth, lead, truth), chosen, setup,
+                                human="human" in references)
+        rows_new = o["rows"]
+        trials_new = rows_new.pop("decoder")
+        cases["new_leader"][leader_id] = {"trials": trials_new, "summary": {
+            **session.summarize(trials_new), "references": {k: session.summarize(v) for k, v in rows_new.items()}}}
     result["cases"] = cases
     result["published"] = PUBLISHED
     for b, t in chosen[:n_figures]:

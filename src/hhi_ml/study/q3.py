@@ -24,6 +24,8 @@ from hhi_ml.config import compose, to_primitive
 from hhi_ml.playback import figures as figs_module
 from hhi_ml.playback import session
 from hhi_ml.playback.participant import PUBLISHED, chosen_trials, play_participant, setup_from
+from hhi_ml.errors import HhiError
+from hhi_ml.study import q3_loop
 from hhi_ml.study.context import Section, StudyContext
 from hhi_ml.tables import to_markdown
 from hhi_ml.tracking.models import load_decoder
@@ -38,24 +40,44 @@ CLOSED = (("completed_fraction", "completed"), ("progress", "path walked"), ("rm
           ("lag_ms", "lag [ms]"))
 
 
+# Read from the profile only (conf/profile/quick.yaml, the one place of their defaults).
+LOOP_KEYS = ("loop_rounds", "loop_overrides", "unseen_paths", "unseen_blocks")
+
+
 def options(ctx: StudyContext) -> dict:
-    return {k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}", default=v)) for k, v in DEFAULTS.items()}
+    opts = {k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}", default=v)) for k, v in DEFAULTS.items()}
+    missing = [k for k in LOOP_KEYS if OmegaConf.select(ctx.cfg, f"study.q3.{k}", default="???") == "???"]
+    if missing:
+        raise HhiError(f"study.q3: missing {', '.join(missing)} (conf/profile/quick.yaml has every Q3 key)")
+    return {**opts, **{k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}")) for k in LOOP_KEYS}}
 
 
 def to_primitive_value(value):
     return OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
 
 
-def _decoders(ctx: StudyContext, q0_rows, opts) -> dict[str, dict[str, object]]:
-    """{variant: {participant: decoder}}: Q0's decoders, and whole-trial ones if asked."""
+def _decoders(ctx: StudyContext, q0_rows, opts) -> tuple[dict[str, dict[str, dict[str, object]]], dict]:
+    """({variant: {backend: {participant: decoder}}}, {backend: {participant: loop_train.json}}): Q0's
+    decoders, whole-trial ones if asked, and those trained in the loop on each robot (played on their own)."""
     rows = q0_rows if q0_rows is not None else ctx.study.train("q0", ctx.per_participant_jobs(),
                                                                describe="one decoder per participant")
-    out = {"window": {r["participant"]: load_decoder(f"runs:/{r['run_id']}/decoder") for r in rows}}
+    backends = list(opts["backends"])
+
+    def on_every_robot(rows):
+        by_person = {r["participant"]: load_decoder(f"runs:/{r['run_id']}/decoder") for r in rows}
+        return {backend: by_person for backend in backends}
+
+    out = {"window": on_every_robot(rows)}
     if opts["transients"]:
         jobs = ctx.per_participant_jobs(extra=["data.window=false"], variant="transients")
-        rows = ctx.study.train("q3", jobs, describe="decoders trained on whole trials (with transients)")
-        out["transients"] = {r["participant"]: load_decoder(f"runs:/{r['run_id']}/decoder") for r in rows}
-    return out
+        out["transients"] = on_every_robot(ctx.study.train("q3", jobs, describe="decoders trained on whole trials "
+                                                                                "(with transients)"))
+    loops: dict = {}
+    if opts["loop_rounds"] is not None and opts["closed_loop"]:
+        loops = q3_loop.train(ctx, backends, int(opts["loop_rounds"]), opts["loop_overrides"])
+        out["loop"] = {backend: {p: load_decoder(f"runs:/{r['final_run_id']}/decoder") for p, r in by.items()}
+                       for backend, by in loops.items()}
+    return out, loops
 
 
 def _medians(summaries: list[dict], keys) -> dict:
@@ -89,22 +111,28 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
 
     torch.set_num_threads(1)
     opts = options(ctx)
-    decoders = _decoders(ctx, q0_rows, opts)
+    decoders, loops = _decoders(ctx, q0_rows, opts)
     people = ctx.participants
     results: dict = {"options": opts, "participants": {}, "published": PUBLISHED}
     figures, collected = [], {}
-    prepared = {}
+    prepared, unseen = {}, None
     if opts["closed_loop"]:  # every participant's leaders and simulated humans in one integration
-        chosen = {p: chosen_trials(decoders["window"][p], ctx.dataset_dir, ctx.frame(p), p, opts["trials"])
-                  for p in people}
+        window = decoders["window"][opts["backends"][0]]
+        chosen = {p: chosen_trials(window[p], ctx.dataset_dir, ctx.frame(p), p, opts["trials"]) for p in people}
         worlds = [({"paths": ctx.truth(p), "leader": ctx.truth(p), "grip": ctx.truth(p)}, chosen[p]) for p in people]
         base = setup_from(to_primitive(compose("playback", ["model_uri=study", "data.participant=study",
                                                             f"seed={int(ctx.cfg.seed)}", *opts["playback"]])),
                           ctx.rate_hz, ctx.manifest.provenance)
         prepared = dict(zip(people, session.prepare(worlds, base)))
+        directory, manifest = q3_loop.unseen_dataset(ctx, opts["unseen_paths"], int(opts["unseen_blocks"]))
+        if directory is None:
+            results["unseen_paths"] = {"skipped": manifest}
+        else:
+            unseen = {"dataset_dir": directory, "manifest": manifest}
+            results["unseen_paths"] = {"dataset_dir": str(directory), "paths": opts["unseen_paths"]}
     tasks, keys = [], []
-    for variant, by_person in decoders.items():
-        for backend in opts["backends"]:
+    for variant, by_backend in decoders.items():
+        for backend, by_person in by_backend.items():
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
                                                     f"seed={int(ctx.cfg.seed)}", *opts["playback"]]))
             setup = setup_from(cfg, ctx.rate_hz, ctx.manifest.provenance)
@@ -116,7 +144,7 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                 closed = None
                 if opts["closed_loop"]:
                     closed = dict(others={q: by_person[q] for q in partners}, new_leaders=partners,
-                                  admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p])
+                                  admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p], unseen=unseen)
                 tasks.append((f"q3_{variant}_{backend}_", by_person[p], common, closed))
                 keys.append((variant, backend, p))
     # each (variant, backend, participant) on a worker: the playbacks are independent; the physics
@@ -133,19 +161,44 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
         o = {"open_loop": _medians([e["open_loop"] for e in entries], OPEN),
              "labels": _medians([e["open_loop"]["references"].get("labels", {}) for e in entries], OPEN)}
         if opts["closed_loop"]:
-            o["decoder"] = _medians([e["closed_loop"] for e in entries], CLOSED)
-            for ref in ("human", "admittance"):
-                o[ref] = _medians([e["closed_loop"]["references"].get(ref, {}) for e in entries], CLOSED)
-            o["other participant's decoder"] = _medians([s for e in entries for s in e["cross"].values()], CLOSED)
-            o["new leader"] = _medians([s for e in entries for s in e["new_leader"].values()], CLOSED)
+            o.update(_closed_medians(entries))
         overall[f"{variant}/{backend}"] = o
         if opts["closed_loop"]:
-            summaries = {k: o[k] for k in ("decoder", "human", "admittance", "other participant's decoder", "new leader")}
+            summaries = {k: o[k] for k in ("decoder", "human", "admittance", "other participant's decoder", "new leader",
+                                           "unseen paths") if k in o}
             figures.append(ctx.figure(figs_module.summary_figure(
                 f"Q3 closed loop ({variant} decoders, {backend}): medians over participants", summaries,
                 tuple(k for k, _ in CLOSED)), f"q3_{variant}_{backend}_closed_loop_summary.png"))
     results["overall"] = overall
-    return Section("q3", results, _markdown(ctx, opts, overall, collected), figures)
+    rounds = {}
+    for backend, by in loops.items():
+        per_round, refs = q3_loop.per_round(by), q3_loop.references(by)
+        rounds[backend] = {"rounds": per_round, "references": refs,
+                           "participants": {p: {"final_run_id": r["final_run_id"], "rounds": r["rounds"],
+                                                "seconds": r["seconds"]} for p, r in by.items()}}
+        figures.append(ctx.figure(q3_loop.round_figure(
+            f"Q3 loop training on the {backend} robot, round by round (held-out trials)", by, per_round, refs),
+            f"q3_loop_{backend}_rounds.png"))
+    results["loop_training"] = rounds
+    return Section("q3", results, _markdown(ctx, opts, overall, collected, rounds), figures)
+
+
+def _closed_medians(entries: list[dict]) -> dict:
+    """Medians over participants of every closed-loop case of one (variant, backend)."""
+    o = {"decoder": _medians([e["closed_loop"] for e in entries], CLOSED)}
+    for ref in ("human", "admittance"):
+        o[ref] = _medians([e["closed_loop"]["references"].get(ref, {}) for e in entries], CLOSED)
+    o["other participant's decoder"] = _medians([s for e in entries for s in e["cross"].values()], CLOSED)
+    o["new leader"] = _medians([s for e in entries for s in e["new_leader"].values()], CLOSED)
+    for ref in ("human", "admittance"):  # the same loops behind the new leader
+        o[f"new leader: {ref}"] = _medians([s.get("references", {}).get(ref, {}) for e in entries
+                                            for s in e["new_leader"].values()], CLOSED)
+    if any(e.get("unseen") for e in entries):
+        o["unseen paths"] = _medians([e["unseen"] for e in entries if e.get("unseen")], CLOSED)
+        for ref in ("human", "admittance"):
+            o[f"unseen paths: {ref}"] = _medians([e["unseen"].get("references", {}).get(ref, {}) for e in entries
+                                                  if e.get("unseen")], CLOSED)
+    return o
 
 
 def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
@@ -154,6 +207,7 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
     common arguments, closed-loop arguments or None)."""
     import torch
 
+    from hhi_ml.dataset.io import read_participant
     from hhi_ml.study.context import png_bytes
 
     torch.set_num_threads(1)
@@ -173,6 +227,14 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
                      cross={q: c["summary"] for q, c in out["cases"]["decoders"].items()},
                      new_leader={q: c["summary"] for q, c in out["cases"]["new_leader"].items()})
         pngs.update({f"{prefix}{name}": png_bytes(f) for name, f in figs.items()})
+        unseen = closed.get("unseen")
+        if unseen is not None:  # every walk there is one the decoder never trained on
+            p = common["participant"]
+            frame = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
+            walked, _ = play_participant(decoder, mode="closed_loop", admittance=closed["admittance"],
+                                         **{**common, **unseen, "frame": frame, "trials": "all", "n_figures": 0})
+            entry.update(unseen={**walked["summary"], "trials_played": walked["trials_played"]},
+                         unseen_trials=walked["trials"])
     return entry, pngs
 
 
@@ -218,29 +280,67 @@ def _verdict_closed(o: dict) -> str:
     if cross.get("completed_fraction") is not None or new.get("completed_fraction") is not None:
         text += (f" Another participant's decoder in the loop completed {pct(cross.get('completed_fraction'))}; "
                  f"with a new leader, the participant's own decoder completed {pct(new.get('completed_fraction'))}.")
+    unseen = o.get("unseen paths", {})
+    if unseen.get("completed_fraction") is not None:
+        text += (f" On paths it never trained on it completed {pct(unseen.get('completed_fraction'))} "
+                 f"({unseen.get('completed', 0)} of {unseen.get('trials', 0)}; the simulated human "
+                 f"{pct(o.get('unseen paths: human', {}).get('completed_fraction'))}).")
     return text
 
 
-def _markdown(ctx, opts, overall, collected) -> str:
+VARIANTS = {"window": "behaviour-cloned", "transients": "behaviour-cloned, whole trials", "loop": "loop-trained"}
+CASES = (("decoder", "own leader"), ("other participant's decoder", "another participant's decoder"),
+         ("new leader", "new leader"), ("unseen paths", "unseen paths"))
+
+
+def _closed_table(overall: dict, backend: str) -> str:
+    """One backend's closed loop: every decoder variant and the references, in every case."""
+    rows, refs = {}, None
+    for key, o in overall.items():
+        variant, on = key.split("/")
+        if on != backend or "decoder" not in o:
+            continue
+        for case, label in CASES:
+            if case in o:
+                rows[f"{VARIANTS.get(variant, variant)} · {label}"] = o[case]
+        refs = refs or o
+    for ref in ("human", "admittance"):
+        for case, label in (("", "own leader"), ("new leader: ", "new leader"), ("unseen paths: ", "unseen paths")):
+            if refs and f"{case}{ref}" in refs:
+                rows[f"{ref} · {label}"] = refs[f"{case}{ref}"]
+    return _table(rows, CLOSED)
+
+
+def _markdown(ctx, opts, overall, collected, rounds) -> str:
+    backends = list(dict.fromkeys(key.split("/")[1] for key in overall))
     md = ["## Q3 — played back on a robot, is the motion human-like, and can live force drive it?", "",
           f"Decoder: `{ctx.model_name}` (each participant's own, Q0's"
-          + (", and one trained on whole trials" if opts["transients"] else "") + f"); trials per participant: "
-          f"{opts['trials']}; backends: {', '.join(opts['backends'])}. Open loop: the decoder's (v, ω) over whole trials "
-          "(with their transients), through the command shaper, drive the robot from rest; the labels' own (v, ω) "
-          "through the same shaper are the bound. Closed loop: the simulated leader walks the same paths holding the "
-          "handle and the robot follows; the wrench comes from the leader's arm and the robot's motion, sensed with "
-          "the participant's sensor and grip, at the dataset rate (docs/playback.md).", ""]
+          + (", one trained on whole trials" if opts["transients"] else "")
+          + (f", and one trained in the loop ({opts['loop_rounds']} rounds, on each robot)" if rounds else "")
+          + f"); trials per participant: {opts['trials']}; backends: {', '.join(opts['backends'])}. Open loop: the "
+          "decoder's (v, ω) over whole trials (with their transients), through the command shaper, drive the robot "
+          "from rest; the labels' own (v, ω) through the same shaper are the bound. Closed loop: the simulated leader "
+          "walks the same paths holding the handle and the robot follows; the wrench comes from the leader's arm and "
+          "the robot's motion, sensed with the participant's sensor and grip, at the dataset rate (docs/playback.md). "
+          "A new leader is the next participant's arm and pace; the unseen paths are the same participants (the "
+          "same seed) walking paths no decoder trained on"
+          + (f" ({', '.join(opts['unseen_paths'])})" if opts.get("unseen_paths") else "") + ".", ""]
     for key, o in overall.items():
         md += [f"**{key}** — open loop, medians over participants:", "",
                _table({"decoder": o["open_loop"], "labels (bound)": o["labels"]}, OPEN)]
-        if "decoder" in o:
-            md += [f"**{key}** — closed loop, medians over participants:", "",
-                   _table({k: o[k] for k in ("decoder", "human", "admittance", "other participant's decoder",
-                                             "new leader")}, CLOSED)]
+    for backend in backends:
+        if any("decoder" in o for key, o in overall.items() if key.endswith(f"/{backend}")):
+            md += [f"**{backend}** — closed loop, medians over participants (completion pooled over their trials):", "",
+                   _closed_table(overall, backend)]
     md += ["Published figures, for scale (not ours): partnered human stepping runs at 10–30 N of interaction force; "
            "a robot follower of dancers lagged 224 ± 194 ms.", ""]
     for key, o in overall.items():
         md += [f"**Answer (playback, {key}).** " + _verdict_open(o), ""]
         if "decoder" in o:
             md += [f"**Answer (in the loop, {key}).** " + _verdict_closed(o), ""]
+    for backend, r in rounds.items():
+        md += [f"**Loop training, round by round ({backend})** — medians over participants on their held-out trials "
+               f"(figure `q3_loop_{backend}_rounds.png`):", "", q3_loop.round_table(r["rounds"], r["references"]),
+               f"**Answer (loop training, {backend}).** " + q3_loop.round_answer(backend, r["rounds"], r["references"]),
+               ""]
     return "\n".join(md)

@@ -18,3 +18,5 @@ q3:                        # the held-out trials of every participant on both ro
   trials: test
   backends: [kinematic, mujoco]
   transients: true
+  loop_rounds: 3           # loop-train's default rounds, on both robots
+  unseen_blocks: 2

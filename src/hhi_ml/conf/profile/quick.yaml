@@ -37,3 +37,13 @@ q3:                        # robot playback: one trial per participant on the ki
   transients: false
   figures: 1
   playback: []
+  # Each participant's decoder (the study's model) trained in the loop on each of these robots, as
+  # `hhi-ml loop-train` trains it (conf/loop_train.yaml): round 0 is behaviour cloning; null: none
+  loop_rounds: 2
+  loop_overrides: []       # more conf/loop_train.yaml overrides, e.g. ["loop.beta=0.3"]
+  # Paths no decoder trained on, walked by the same participants (a simulated cohort's seed,
+  # OUT/unseen_paths); {} for none. Segments as cohort.paths (docs/simulator.md "Other paths").
+  unseen_paths:
+    hook: [[line, 2.0], [arc, 1.5, 120], [line, 2.0]]
+    u_turn: [[line, 3.0], [arc, 1.2, 180], [line, 3.5]]
+  unseen_blocks: 1         # each unseen path walked this many times per participant
