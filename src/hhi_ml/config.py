@@ -17,7 +17,11 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from hhi_ml.errors import HhiError
 
-CONF_DIR = Path(__file__).resolve().parent / "conf"  # shipped with the package: `pip install .` runs every verb
+_PACKAGE = Path(__file__).resolve().parent
+# The one config tree is the checkout's top-level conf/ (what a lab edits); a wheel ships it inside
+# the package as hhi_ml/conf (setup.py maps it), so a plain `pip install .` runs every verb. An
+# editable install or PYTHONPATH=src has no hhi_ml/conf: the tree is two levels up, beside src/.
+CONF_DIR = _PACKAGE / "conf" if (_PACKAGE / "conf").is_dir() else _PACKAGE.parents[1] / "conf"
 
 
 def _register() -> None:
@@ -25,6 +29,8 @@ def _register() -> None:
         OmegaConf.register_new_resolver("abspath", lambda p: os.path.abspath(os.path.expanduser(str(p))))
     if not OmegaConf.has_resolver("sqlite_uri"):
         OmegaConf.register_new_resolver("sqlite_uri", lambda p: "sqlite:///" + os.path.abspath(str(p)))
+    if not OmegaConf.has_resolver("conf_dir"):  # study.yaml's searchpath: the tree in use, checkout or wheel
+        OmegaConf.register_new_resolver("conf_dir", lambda: str(CONF_DIR))
 
 
 _register()
@@ -44,6 +50,23 @@ def compose(config_name: str, overrides: Iterable[str] = ()) -> DictConfig:
         return hydra_compose(config_name=config_name, overrides=list(overrides))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         return hydra_compose(config_name=config_name, overrides=list(overrides))
+
+
+def conf_values(relative: str) -> dict[str, Any]:
+    """One file of the config tree (``source/netft.yaml``), unresolved, as plain values (a copy).
+
+    A class that is also built outside Hydra (tests, benchmarks, an emulator) takes its defaults
+    from here, so the YAML stays the one place of each value (tests/test_defaults_from_yaml.py)."""
+    return copy.deepcopy(_conf_file(relative))
+
+
+@functools.lru_cache(maxsize=None)
+def _conf_file(relative: str) -> dict[str, Any]:
+    path = CONF_DIR / relative
+    try:
+        return OmegaConf.to_container(OmegaConf.load(path), resolve=False)  # type: ignore[return-value]
+    except OSError as exc:
+        raise HhiError(f"{path}: cannot read the shipped config ({exc.strerror or exc})") from None
 
 
 @functools.lru_cache(maxsize=8)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from hhi_ml.errors import HhiError
-from hhi_ml.importers.motive import (block_from_name, euler_from_quat, is_motive_csv, participant_from_name,
-                                     read_motive_csv)
+from hhi_ml.importers.motive import euler_from_quat, is_motive_csv, read_motive_csv
+from hhi_ml.importers.naming import block_from_name, participant_from_name
 
 # Motive 2 (format 1.23): quaternions in metres, a second rigid body, frame 2 of 'handle' occluded
 MOTIVE2 = (

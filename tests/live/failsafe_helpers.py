@@ -16,7 +16,7 @@ from hhi_ml.config import compose, to_primitive
 from hhi_ml.live.batch import HEALTHY, Batch
 from hhi_ml.live.envelope import Envelope, EnvelopeConfig
 from hhi_ml.live.guard import sensor_range
-from hhi_ml.live.loop import Server
+from hhi_ml.live.loop import ControlLoop
 from hhi_ml.live.resample import Resampler
 from hhi_ml.robot.shaper import shaper_from_config
 from hhi_ml.robot.unicycle import DiffDriveRobot
@@ -107,27 +107,27 @@ class ListSink:
         pass
 
 
-def make_server(source, slot, sinks, *, cfg=None, rate_in: float = RATE, **kw) -> Server:
+def make_loop(source, slot, sinks, *, cfg=None, rate_in: float = RATE, **kw) -> ControlLoop:
     cfg = cfg or serve_config("envelope.watchdog.healthy_ms=100")
     r = cfg["robot"]
     robot = DiffDriveRobot(track=float(r["track"]), wheel_radius=float(r["wheel_radius"]),
                            wheel_speed_max=float(r["wheel_speed_max"]))
     envelope = Envelope(EnvelopeConfig.from_dict(cfg["envelope"]), 1.0 / RATE)
     resampler = Resampler(rate_in, RATE, max_fill=max(1, int(round(envelope.cfg.timeout_s * rate_in))))
-    return Server(source=source, slot=slot, resampler=resampler, shaper=shaper_from_config(robot, cfg["shaper"]),
+    return ControlLoop(source=source, slot=slot, resampler=resampler, shaper=shaper_from_config(robot, cfg["shaper"]),
                   envelope=envelope, sinks=sinks, ranges=sensor_range([1000] * 3 + [100] * 3), **kw)
 
 
-def when_running(server, at_least_v: float, action):
+def when_running(loop, at_least_v: float, action):
     """Wrap the shaper so that ``action()`` runs once, at the first command after the envelope is
     in ``run`` with v ≥ ``at_least_v``; the wrapper's calls are counted."""
-    step, state = server.shaper.step, {"done": False}
+    step, state = loop.shaper.step, {"done": False}
 
     def wrapped(v, w, dt):
-        if not state["done"] and server.envelope.state == "run" and server.envelope.twist[0] >= at_least_v:
+        if not state["done"] and loop.envelope.state == "run" and loop.envelope.twist[0] >= at_least_v:
             state["done"] = True
             action()
         return step(v, w, dt)
 
-    server.shaper.step = wrapped
+    loop.shaper.step = wrapped
     return state

@@ -47,14 +47,14 @@ def free_port() -> int:
 
 
 def run_serve(cfg: dict, during=None, timeout_s: float = 60.0, load=None) -> dict:
-    """serve(cfg) in a thread; ``during(server)`` runs in the caller's thread once it is up."""
+    """serve(cfg) in a thread; ``during(loop)`` runs in the caller's thread once it is up."""
     from hhi_ml.live.factory import serve
     from hhi_ml.tracking.models import load_decoder
 
     ready, result = threading.Event(), {}
 
-    def on_ready(server):
-        result["server"] = server
+    def on_ready(loop):
+        result["loop"] = loop
         ready.set()
 
     def target():
@@ -70,12 +70,12 @@ def run_serve(cfg: dict, during=None, timeout_s: float = 60.0, load=None) -> dic
     if "error" in result:
         raise result["error"]
     if during is not None:
-        during(result["server"])
+        during(result["loop"])
     thread.join(timeout_s)
     assert not thread.is_alive(), "serve did not end within its bound"
     if "error" in result:
         raise result["error"]
-    result["summary"]["server"] = result["server"]
+    result["summary"]["loop"] = result["loop"]
     return result["summary"]
 
 

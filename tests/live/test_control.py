@@ -46,20 +46,20 @@ def test_switch_stop_resume_status_shutdown(registry, first_trial, serve_cfg, li
                         "source.rate_hz=100", f"sink.address={listener.address}", "duration_s=20",
                         "envelope.watchdog.healthy_ms=200", "switch.ramp_ms=300", *registry)
 
-        def during(server):
-            port = ("127.0.0.1", server.control.address[1])
-            assert wait_for(lambda: server.envelope.state == "run", 10)
+        def during(loop):
+            port = ("127.0.0.1", loop.control.address[1])
+            assert wait_for(lambda: loop.envelope.state == "run", 10)
             answers["bad"] = send(port, {"cmd": "switch"})
             answers["switch"] = send(port, {"cmd": "switch", "participant": "P02"})
             answers["again"] = send(port, {"cmd": "switch", "participant": "P02"})  # one at a time
-            assert wait_for(lambda: server.slot.participant == "P02", 20)
+            assert wait_for(lambda: loop.slot.participant == "P02", 20)
             answers["stop"] = send(port, {"cmd": "stop"})
-            assert wait_for(lambda: server.envelope.state == "stopped", 5)
+            assert wait_for(lambda: loop.envelope.state == "stopped", 5)
             answers["status"] = send(port, {"cmd": "status"})
             answers["resume"] = send(port, {"cmd": "resume"})
-            assert wait_for(lambda: server.envelope.state == "run", 5)
+            assert wait_for(lambda: loop.envelope.state == "run", 5)
             answers["missing"] = send(port, {"cmd": "switch", "participant": "P09"})
-            assert wait_for(lambda: not server.slot.busy, 20)
+            assert wait_for(lambda: not loop.slot.busy, 20)
             answers["shutdown"] = send(port, {"cmd": "shutdown"})
 
         summary = run_serve(cfg, during=during, timeout_s=60)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from failsafe_helpers import ConstantSlot, ListSink, PacedSource, make_server, serve_config, when_running
+from failsafe_helpers import ConstantSlot, ListSink, PacedSource, make_loop, serve_config, when_running
 from hhi_ml.dataset.schema import WRENCH
 from hhi_ml.errors import HhiError
 from hhi_ml.live.emulator import RdtEmulator
@@ -37,15 +37,15 @@ def _rest_tail(messages: list[dict], n: int = 5) -> list[tuple]:
 # -- 1. every exit path: zero twists, state stopped, before the sockets close ----------------------
 def test_an_exception_mid_run_sends_zero_twists_before_it_is_raised(listener):
     sink = UdpSink(parse_address(listener.address, "sink.address"))
-    server = make_server(PacedSource(), ConstantSlot(v=0.8), [sink], duration_s=10)
+    loop = make_loop(PacedSource(), ConstantSlot(v=0.8), [sink], duration_s=10)
 
     def crash():
         raise OverflowError("math range error (injected while driving at 0.8 m/s)")
 
-    trigger = when_running(server, 0.79, crash)
+    trigger = when_running(loop, 0.79, crash)
     try:
         with pytest.raises(OverflowError, match="injected"):
-            server.run()
+            loop.run()
     finally:
         sink.close()
     assert trigger["done"]
@@ -56,35 +56,35 @@ def test_an_exception_mid_run_sends_zero_twists_before_it_is_raised(listener):
     assert moving and moving[-1]["v"] >= 0.79  # it was driving at ~0.8 m/s when the exception came
     assert _rest_tail(msgs) == [(0.0, 0.0, "stopped")] * 5  # then, before the socket closed: rest, several times
     print("crash trace (v, omega, state), the last 7:", [(round(m["v"], 3), m["omega"], m["state"]) for m in msgs[-7:]])
-    assert server.envelope.state == STOPPED and any(k == "rest" for _, k, _ in server.events)
+    assert loop.envelope.state == STOPPED and any(k == "rest" for _, k, _ in loop.events)
 
 
 def test_a_sources_error_mid_run_rests_the_robot_and_is_raised_for_the_cli():
     from hhi_ml.errors import HhiError
 
     source, sink = PacedSource(), ListSink()
-    server = make_server(source, ConstantSlot(v=0.8), [sink], duration_s=10)
+    loop = make_loop(source, ConstantSlot(v=0.8), [sink], duration_s=10)
 
     def refuse(seq):  # what a source says when it measures a rate that is not the configured one
-        if server.envelope.state == "run" and server.envelope.twist[0] >= 0.5:
+        if loop.envelope.state == "run" and loop.envelope.twist[0] >= 0.5:
             raise HhiError("source.rate_hz=1000: the sensor streams at 100 Hz (measured over 1 s)")
 
     source.on_read = refuse
     with pytest.raises(HhiError, match="rate_hz"):
-        server.run()
+        loop.run()
     assert max(m["v"] for m in sink.messages) >= 0.5
     assert _rest_tail(sink.messages) == [(0.0, 0.0, "stopped")] * 5
 
 
 def test_the_first_interrupt_stops_within_the_envelope_a_second_aborts_with_zeros():
     sink = ListSink()
-    server = make_server(PacedSource(), ConstantSlot(v=0.8), [sink], duration_s=10)
+    loop = make_loop(PacedSource(), ConstantSlot(v=0.8), [sink], duration_s=10)
 
     def interrupt():
         raise KeyboardInterrupt
 
-    when_running(server, 0.79, interrupt)
-    summary = server.run()  # the first Ctrl-C ends the session once the robot is at rest
+    when_running(loop, 0.79, interrupt)
+    summary = loop.run()  # the first Ctrl-C ends the session once the robot is at rest
     v = [m["v"] for m in sink.messages]
     assert summary["state"] == "stopped" and summary["duration_s"] < 5 and max(v) >= 0.79
     peak = int(np.argmax(v))
@@ -92,7 +92,7 @@ def test_the_first_interrupt_stops_within_the_envelope_a_second_aborts_with_zero
     assert _rest_tail(sink.messages) == [(0.0, 0.0, "stopped")] * 5
 
     sink2 = ListSink()
-    again = make_server(PacedSource(), ConstantSlot(v=0.8), [sink2], duration_s=10)
+    again = make_loop(PacedSource(), ConstantSlot(v=0.8), [sink2], duration_s=10)
     state = {"n": 0}
     step = again.shaper.step
 
@@ -159,30 +159,30 @@ def test_sigterm_is_the_first_ctrl_c_robot_at_rest_summary_printed_session_merge
 def _stale_run(make_stale):
     sink = ListSink()
     source = PacedSource()
-    server = make_server(source, ConstantSlot(v=0.8), [sink], duration_s=1.0)
+    loop = make_loop(source, ConstantSlot(v=0.8), [sink], duration_s=1.0)
     marks = {}
 
     def start():
         marks["seq"] = source._next + 1  # what comes from the next read on
         make_stale(source, marks["seq"])
 
-    when_running(server, 0.5, start)
-    summary = server.run()
-    return server, summary, sink.messages, marks["seq"]
+    when_running(loop, 0.5, start)
+    summary = loop.run()
+    return loop, summary, sink.messages, marks["seq"]
 
 
 def test_a_backlog_older_than_the_timeout_is_never_commanded():
     def backlog(source, first):  # from here on every sample reaches the loop 300 ms after the kernel stamped it
         source.age = lambda seq: 0.3 if seq >= first else 0.0
 
-    server, summary, msgs, first = _stale_run(backlog)
+    loop, summary, msgs, first = _stale_run(backlog)
     stale = [m for m in msgs if m["seq"] >= first]
     assert len(stale) > 30
     assert all(m["state"] not in MOVING for m in stale)  # not one stale sample drove the robot
     v = [m["v"] for m in stale]
     peak = int(np.argmax(v))  # (the acceleration it had falls within the jerk limit: v may rise a little first)
     assert peak < 10 and all(b <= a + 1e-12 for a, b in zip(v[peak:], v[peak + 1:])) and v[-1] == 0.0  # braked, held
-    timeouts = [d for _, k, d in server.events if k == "fault:timeout"]
+    timeouts = [d for _, k, d in loop.events if k == "fault:timeout"]
     assert timeouts and "ms ago" in timeouts[0] and summary["envelope"]["timeouts"] >= 1
 
 
@@ -194,10 +194,10 @@ def test_a_loop_stall_longer_than_the_timeout_is_a_timeout():
                 time.sleep(0.3)
         source.on_read = once
 
-    server, summary, msgs, first = _stale_run(stall)
+    loop, summary, msgs, first = _stale_run(stall)
     after = [m for m in msgs if m["seq"] >= first]
     assert after and after[0]["state"] == "stopping"  # the first command after the stall brakes
-    assert any("stalled" in d for _, k, d in server.events if k == "fault:timeout")
+    assert any("stalled" in d for _, k, d in loop.events if k == "fault:timeout")
 
 
 # -- 5. the guard stops, and lost channels do not poison a later decoder -----------------------------
@@ -269,7 +269,7 @@ def test_a_nan_on_a_channel_not_read_does_not_poison_a_later_decoder(planar_and_
     source = PacedSource(1000.0, row)
     slot = DecoderSlot(prepare(planar, "planar", "P01", 8.0, 4.0), ramp_steps=5)
     sink = ListSink()
-    server = make_server(source, slot, [sink], rate_in=1000.0, duration_s=1.0)
+    loop = make_loop(source, slot, [sink], rate_in=1000.0, duration_s=1.0)
     asked = {}
 
     def switch(seq):  # Fy finite again for 100 ms: hand over to the decoder that reads it
@@ -277,12 +277,12 @@ def test_a_nan_on_a_channel_not_read_does_not_poison_a_later_decoder(planar_and_
             asked["error"] = slot.request("full", "P01", lambda uri: full, 8.0, 4.0)
 
     source.on_read = switch
-    server.run()
-    kinds = [k for _, k, _ in server.events]
+    loop.run()
+    kinds = [k for _, k, _ in loop.events]
     assert asked == {"error": None} and "switch:handover" in kinds
     assert "switch:done" in kinds and slot.active.uri == "full"  # the hand-over completed
     assert kinds.count("channel:lost") == 1 and kinds.count("channel:recovered") == 1
-    done_at = next(t for t, k, _ in server.events if k == "switch:done")
+    done_at = next(t for t, k, _ in loop.events if k == "switch:done")
     assert all(math.isfinite(m["v"]) and math.isfinite(m["omega"]) for m in sink.messages)
     assert sum(m["t"] > done_at for m in sink.messages) > 10  # it served on with the new decoder
 
@@ -295,7 +295,7 @@ def test_a_restart_marked_by_the_source_resets_the_window_and_its_events_are_log
     source = PacedSource()
     source.gap = lambda seq: RESTART if seq == 60 else 0
     slot = ConstantSlot()
-    server = make_server(source, slot, [ListSink()], duration_s=0.8)
+    loop = make_loop(source, slot, [ListSink()], duration_s=0.8)
 
     def restart_event(seq, done=[]):
         if seq >= 60 and not done:
@@ -303,24 +303,24 @@ def test_a_restart_marked_by_the_source_resets_the_window_and_its_events_are_log
             source.events.append((time.monotonic(), "source:restart", "sequence 1 after 60"))
 
     source.on_read = restart_event
-    summary = server.run()
+    summary = loop.run()
     assert summary["discontinuities"] == 1 and slot.resets == 1
-    assert ("source:restart", "sequence 1 after 60") in [(k, d) for _, k, d in server.events] and not source.events
+    assert ("source:restart", "sequence 1 after 60") in [(k, d) for _, k, d in loop.events] and not source.events
 
 
 # -- 6. bounded buffers: a long session's latencies and events ----------------------------------------
 def test_latencies_and_events_are_kept_in_bounded_buffers_with_exact_totals():
     source = PacedSource()
-    server = make_server(source, ConstantSlot(), [ListSink()], duration_s=0.7, latency_window=40, event_window=25)
+    loop = make_loop(source, ConstantSlot(), [ListSink()], duration_s=0.7, latency_window=40, event_window=25)
     source.on_read = lambda seq: source.events.append((time.monotonic(), "source:test", str(seq)))  # an event a read
-    summary = server.run()
+    summary = loop.run()
     assert summary["sample_commands"] > 50  # more than either buffer keeps
-    assert len(server.latencies) == len(server.compute) == 40 and summary["latency_samples"] == summary["sample_commands"]
-    assert len(server.events) == 25 and server.counts["events"] > 50
-    newest = [d for _, k, d in server.events if k == "source:test"]
+    assert len(loop.latencies) == len(loop.compute) == 40 and summary["latency_samples"] == summary["sample_commands"]
+    assert len(loop.events) == 25 and loop.counts["events"] > 50
+    newest = [d for _, k, d in loop.events if k == "source:test"]
     assert newest and int(newest[-1]) >= summary["sample_commands"] - 5  # the newest are kept, the oldest dropped
     assert math.isfinite(summary["p99_ms"]) and summary["p99_ms"] == pytest.approx(
-        np.percentile(server.latencies.values() * 1000, 99))
+        np.percentile(loop.latencies.values() * 1000, 99))
 
 
 # -- 3. the status line never blocks the loop ----------------------------------------------------------
@@ -353,8 +353,8 @@ def test_a_status_line_whose_terminal_blocks_does_not_stall_the_loop(monkeypatch
     status = StatusLine(every_s=0.05)
     try:
         sink = ListSink()
-        server = make_server(PacedSource(), ConstantSlot(), [sink], duration_s=0.6, status=status)
-        summary = server.run()
+        loop = make_loop(PacedSource(), ConstantSlot(), [sink], duration_s=0.6, status=status)
+        summary = loop.run()
         assert wait_for(lambda: term.writes >= 1, 2)  # the line was being written, and blocked
         assert summary["timer_commands"] <= 3 and summary["sample_commands"] >= 55  # the loop went on, on time
         assert summary["max_ms"] < 50 and summary["envelope"]["timeouts"] == 0

@@ -13,7 +13,7 @@ import time
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from failsafe_helpers import ConstantSlot, ListSink, PacedSource, make_server
+from failsafe_helpers import ConstantSlot, ListSink, PacedSource, make_loop
 from hhi_ml.live.control import ControlPort, parse, send
 from hhi_ml.live.net import Clock
 from live_helpers import wait_for
@@ -71,10 +71,10 @@ def test_a_fuzzed_control_port_never_stops_the_loop_serving():
     def broken_load(uri):
         raise RuntimeError("no registry in this test")
 
-    server = make_server(source, ConstantSlot(), [sink], control=control, duration_s=4.0,
+    loop = make_loop(source, ConstantSlot(), [sink], control=control, duration_s=4.0,
                          switch={"load": broken_load, "alias": "production", "z_limit": 8.0, "output_z_limit": 4.0})
     result = {}
-    thread = threading.Thread(target=lambda: result.setdefault("summary", server.run()), daemon=True)
+    thread = threading.Thread(target=lambda: result.setdefault("summary", loop.run()), daemon=True)
     thread.start()
     port = ("127.0.0.1", control.address[1])
     assert wait_for(lambda: len(sink.messages) > 10, 10)
@@ -102,10 +102,10 @@ def test_a_fuzzed_control_port_never_stops_the_loop_serving():
     assert wait_for(lambda: counted() >= sent["datagrams"] + 1, 5)
     before = len(sink.messages)
     assert wait_for(lambda: len(sink.messages) > before + 20, 2)  # commands keep coming
-    server.interrupt("end of the test")
+    loop.interrupt("end of the test")
     thread.join(10)
     assert not thread.is_alive() and "summary" in result
-    assert control.counts["rejected"] == sent["malformed"] and server.counts["control_errors"] == 0
+    assert control.counts["rejected"] == sent["malformed"] and loop.counts["control_errors"] == 0
     FIGURES.update(live_datagrams=sent["datagrams"], live_malformed=sent["malformed"],
                    rejected_counted=control.counts["rejected"], reasons=len(control.reasons))
     print(f"fuzz figures: {FIGURES}, {fuzz_s:.2f} s of fuzzing; rejected by reason: {control.reasons}")

@@ -124,11 +124,11 @@ def test_a_running_loop_keeps_serving_through_fuzzed_datagrams(live_decoders, se
                     "sink=none", "duration_s=30", "record.enabled=false")  # a bound; ended below
     sent, seen = [], {}
 
-    def during(server):
+    def during(loop):
         stop = threading.Event()
         steady = _steady(port, stop)
         time.sleep(0.6)  # the arrival rate is measured on the steady stream's first 0.4 s
-        seen["before"] = server.counts["inputs"]
+        seen["before"] = loop.counts["inputs"]
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
             @FUZZ
             @given(DATAGRAMS)
@@ -143,11 +143,11 @@ def test_a_running_loop_keeps_serving_through_fuzzed_datagrams(live_decoders, se
         from hhi_ml.live.sources import parse_sample
 
         expected = sum(isinstance(parse_sample(d), str) for d in sent)
-        wait_for(lambda: server.source.stats["malformed"] >= expected, timeout_s=10)
-        seen["after"] = server.counts["inputs"]
+        wait_for(lambda: loop.source.stats["malformed"] >= expected, timeout_s=10)
+        seen["after"] = loop.counts["inputs"]
         stop.set()
         steady.join(2)
-        server.interrupt("the test is done")
+        loop.interrupt("the test is done")
 
     summary = run_serve(cfg, during=during)
     from hhi_ml.live.sources import parse_sample

@@ -111,7 +111,7 @@ def test_udp_json_source_with_nan_null_and_malformed(live_decoders, first_trial,
     cfg = serve_cfg(f"model_uri={live_decoders['P01']}", "source=udp", f"source.address=127.0.0.1:{port}",
                     "sink=none", "duration_s=2.6", "envelope.watchdog.healthy_ms=200")
     sender = {}
-    summary = run_serve(cfg, during=lambda server: sender.setdefault("t", _udp_sender(port, rows)))
+    summary = run_serve(cfg, during=lambda loop: sender.setdefault("t", _udp_sender(port, rows)))
     sender["t"].join(5)
     events = read_session(summary["session"], "events")
     nan_faults = events[events["kind"] == "fault:nan"]
@@ -135,6 +135,6 @@ def test_fast_input_is_filtered_to_the_decoders_rate_and_drives_a_simulated_robo
     assert summary["filter_delay_ms"] == pytest.approx(1000 * 2.613 / (2 * np.pi * 25), rel=0.02)  # Butterworth, n=4
     offline = Decoder.load(live_decoders["P01"]).predict_frame(decoded.assign(block=0, trial=0, time=decoded["t_source"]))
     np.testing.assert_allclose(decoded[["v_decoded", "omega_decoded"]].to_numpy(), offline.to_numpy(), rtol=1e-12)
-    robot = summary["server"].sinks[0]
+    robot = summary["loop"].sinks[0]
     assert robot.steps == summary["commands"] and robot.state.x > 0.05  # the kinematic base moved forward
     assert_within_limits(commands, cfg["envelope"])

@@ -7,7 +7,7 @@ import pytest
 from hhi_ml.describe import window_signature
 from hhi_ml.robot.labelling import label_frame
 from hhi_ml.sim.cohort import simulate_cohort
-from hhi_ml.study.thesis import APPENDIX_A
+from hhi_ml.study.published import APPENDIX_A
 
 
 def _study_range(key: str) -> tuple[float, float]:

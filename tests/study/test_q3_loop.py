@@ -1,10 +1,8 @@
 """Q3's loop training: resumable like the study's decoders, its round-by-round numbers, the unseen paths."""
 
-import mlflow
 import numpy as np
 import pytest
 
-from hhi_ml.config import compose
 from hhi_ml.study import q3_loop
 
 
@@ -34,18 +32,6 @@ def test_per_round_pools_completion_and_takes_medians_over_participants():
     assert len(fig.axes) == 4 and [round(v, 2) for v in fig.axes[0].lines[-1].get_ydata()] == [0.2, 0.8]
 
 
-@pytest.fixture()
-def ctx(labelled_dataset, tmp_path):
-    from hhi_ml.study.context import StudyContext
-
-    cfg = compose("study", [f"dataset.dir={labelled_dataset}", f"tracking.uri=sqlite:///{tmp_path}/mlflow.db",
-                            f"tracking.artifacts={tmp_path}/artifacts", f"out={tmp_path}/out", "model=ridge",
-                            "study.n_jobs=1", f"paths.root_dir={tmp_path}"])
-    context = StudyContext(cfg, log=lambda m: None)
-    yield context
-    context.close()
-
-
 def test_a_resumed_study_reads_finished_loop_trainings_back_and_retrains_a_killed_one(ctx):
     # round 0 alone (behaviour cloning, measured in the loop): the bookkeeping is that of any number of rounds
     first = q3_loop.train(ctx, ["kinematic"], 0)["kinematic"]
@@ -55,7 +41,7 @@ def test_a_resumed_study_reads_finished_loop_trainings_back_and_retrains_a_kille
     assert len(parents) == 2 and all(p.info.status == "FINISHED" for p in parents)
     again = q3_loop.train(ctx, ["kinematic"], 0)["kinematic"]
     assert {p: r["final_run_id"] for p, r in again.items()} == {p: r["final_run_id"] for p, r in first.items()}
-    assert len(ctx.study._search(f"tags.role = 'loop-train-parent'")) == 2  # nothing trained again
+    assert len(ctx.study._search("tags.role = 'loop-train-parent'")) == 2  # nothing trained again
     # a study killed mid-way leaves P02's loop training RUNNING: it is deleted with its rounds, and run again
     killed = first["P02"]["parent_run_id"]
     client.update_run(killed, status="RUNNING")

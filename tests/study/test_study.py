@@ -188,9 +188,13 @@ def test_a_finished_study_trains_nothing_again(finished_study, blocks_dataset):
     assert again.returncode == 0, again.stdout + again.stderr
     assert "] 0 decoders trained" in again.stdout  # (the log line reads "[ … s] N decoders trained")
     assert "2 participants × robots, 2 already done, training 0" in again.stdout  # Q3's loop trainings read back
+    # Q2's dead times and Q3's playbacks are kept too: read back, not computed again
+    assert "[q2] 2 analyses: 2 read back, 0 computed" in again.stdout
+    assert "[q3] 4 analyses: 4 read back, 0 computed" in again.stdout  # (window, loop-trained) × 2 participants
     assert len(_children(root)[1]) == before
     second = json.loads((root / "out" / "results.json").read_text())
     assert second["q2"] == first["q2"] and second["q0"] == first["q0"]  # per-trial scores read back, same intervals
+    assert second["q3"] == first["q3"]
 
 
 @pytest.mark.parametrize("grid, named", [

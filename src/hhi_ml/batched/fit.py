@@ -180,76 +180,104 @@ def fit_members(members: Sequence[Member], *, optimizer: dict, batch_size: int,
     ``on_epoch(epoch, members, val_losses)`` may return a boolean array: members to stop now
     (``members``: the original indices of those still training).
     """
-    curves = [Curves() for _ in members]
-    nets = [m.net for m in members]
-    for net in nets:
-        net.train()
-    stack = StackedMLP(nets)
-    opt = StackedOptimizer(stack.flat, stack.grad, optimizer)
-    data, val = _Data([m.train for m in members]), _Data([m.val for m in members])
-    shuffles = [torch.Generator().manual_seed(int(m.seed)) for m in members]  # DecoderModule's, per member
-    drops = [_generator(m.rng_state) for m in members] if stack.dropout else []
-    stopping = _Stopping(members, stack.flat)
-    max_epochs = np.array([int(m.max_epochs) for m in members])
-    budget = np.array([int(m.max_steps) if int(m.max_steps) >= 0 else np.iinfo(np.int64).max for m in members])
-    alive = np.arange(len(members))  # original index of each stacked member
-    plan = _Plan(data.sizes, int(batch_size), data.outputs)
+    fit = _Fit(members, optimizer, int(batch_size), gradient_clip_val, gradient_clip_algorithm)
     epoch = 0
-    while len(alive):
-        orders = [torch.randperm(int(n), generator=shuffles[m]) for n, m in zip(data.sizes, alive)]
+    while len(fit.alive):
+        take, train_loss = fit.train_epoch()
+        with torch.no_grad():  # every member's validation loss in one forward pass
+            val_loss = fit.val.loss(fit.stack.forward(fit.val.x, keep=False))
+        improved, better = fit.stopping.update(fit.alive, val_loss, fit.stack.flat)
+        losses = val_loss.tolist()
+        hook = on_epoch(epoch, fit.alive.copy(), np.array(losses)) if on_epoch else None
+        stop = fit.record(epoch, take, train_loss, losses, improved, better, hook)
+        epoch += 1
+        if stop.any():  # the others go on without it
+            fit.drop(stop)
+    return fit.curves
+
+
+class _Fit:
+    """The stacked members still training (``alive``: their original indices) and what each has recorded."""
+
+    def __init__(self, members: Sequence[Member], optimizer: dict, batch: int, clip_val: float | None, clip_algorithm: str):
+        self.members, self.batch, self.clip = members, batch, (clip_val, clip_algorithm)
+        self.curves = [Curves() for _ in members]
+        self.nets = [m.net for m in members]
+        for net in self.nets:
+            net.train()
+        self.stack = StackedMLP(self.nets)
+        self.opt = StackedOptimizer(self.stack.flat, self.stack.grad, optimizer)
+        self.data, self.val = _Data([m.train for m in members]), _Data([m.val for m in members])
+        self.shuffles = [torch.Generator().manual_seed(int(m.seed)) for m in members]  # DecoderModule's, per member
+        self.drops = [_generator(m.rng_state) for m in members] if self.stack.dropout else []
+        self.stopping = _Stopping(members, self.stack.flat)
+        self.max_epochs = np.array([int(m.max_epochs) for m in members])
+        self.budget = np.array([int(m.max_steps) if int(m.max_steps) >= 0 else np.iinfo(np.int64).max for m in members])
+        self.alive = np.arange(len(members))  # original index of each stacked member
+        self.plan = _Plan(self.data.sizes, batch, self.data.outputs)
+
+    def train_epoch(self) -> tuple[np.ndarray, list[float]]:
+        """One epoch of every member's minibatches; the steps each took and its train_loss."""
+        stack, data, plan, alive = self.stack, self.data, self.plan, self.alive
+        orders = [torch.randperm(int(n), generator=self.shuffles[m]) for n, m in zip(data.sizes, alive)]
         xe, ye = data.epoch(orders, plan.length, plan.batch)
         out = torch.empty_like(ye)
-        take = np.minimum(plan.steps, budget[alive] - np.array([curves[m].steps for m in alive]))
+        take = np.minimum(plan.steps, self.budget[alive] - np.array([self.curves[m].steps for m in alive]))
         weight, valid, active, seen = plan.epoch(take, data.sizes)
         full, last = min(plan.full, int(take.min())), int(take.max())
         for s in range(last):
-            masks = _dropout_masks(weight, stack, s, alive, drops) if drops else None
+            masks = _dropout_masks(weight, stack, s, alive, self.drops) if self.drops else None
             z, saved = stack.forward(xe[s], masks, out=out[s])
             stack.backward(torch.sub(z, ye[s]).mul_(weight[s]), saved, masks)
-            clip_gradients(stack.grad, gradient_clip_val, gradient_clip_algorithm)
-            opt.step(None if s < full else active[s])
+            clip_gradients(stack.grad, *self.clip)
+            self.opt.step(None if s < full else active[s])
         # train_loss: Σ over the epoch's minibatches of loss × rows / rows = SSE / (rows seen · outputs)
         sse = ((out[:last] - ye[:last]).square_().mul_(valid[:last])).sum(dim=(0, 2, 3))
-        train_loss = (sse / torch.from_numpy(seen * data.outputs).float()).tolist()
-        with torch.no_grad():  # every member's validation loss in one forward pass
-            val_loss = val.loss(stack.forward(val.x, keep=False))
-        improved, better = stopping.update(alive, val_loss, stack.flat)
-        losses = val_loss.tolist()
-        hook = on_epoch(epoch, alive.copy(), np.array(losses)) if on_epoch else None
-        stop = np.zeros(len(alive), bool)
-        for j, m in enumerate(alive):
-            c = curves[m]
+        return take, (sse / torch.from_numpy(seen * data.outputs).float()).tolist()
+
+    def record(self, epoch: int, take, train_loss, losses, improved, better, hook) -> np.ndarray:
+        """The epoch into each member's curves; those finished (a boolean per stacked member) written
+        back into their own networks, their best (or last) weights."""
+        stop = np.zeros(len(self.alive), bool)
+        for j, m in enumerate(self.alive):
+            c = self.curves[m]
             c.train.append(train_loss[j])
             c.val.append(losses[j])
             c.steps += int(take[j])
             if improved[j]:
                 c.best, c.best_epoch = losses[j], epoch
-            reason = stopping.reason(m, losses[j], bool(better[j]))
-            if not reason and epoch + 1 >= max_epochs[m]:
-                reason = "max_epochs"
-            if not reason and c.steps >= budget[m]:
-                reason = "max_steps"
-            if not reason and hook is not None and bool(hook[j]):
-                reason = "hook"
-            if reason:  # finished: its best (or last) weights into its own network
+            reason = self._reason(m, epoch, losses[j], bool(better[j]), hook is not None and bool(hook[j]))
+            if reason:
                 c.stopped, stop[j] = reason, True
-                if members[m].restore_best and c.best_epoch >= 0:
-                    stack.write_back(m, nets[m], stopping.best)
+                if self.members[m].restore_best and c.best_epoch >= 0:
+                    self.stack.write_back(m, self.nets[m], self.stopping.best)
                 else:
-                    stack.write_back(j, nets[m])
-                nets[m].eval()
-        epoch += 1
-        if stop.any():  # the others go on without it
-            rest = np.flatnonzero(~stop)
-            index = torch.from_numpy(rest)
-            stack.keep(index)
-            opt.keep(index, stack.flat, stack.grad)
-            data.keep(rest)
-            val.keep(rest)
-            alive = alive[rest]
-            if len(alive):
-                plan = _Plan(data.sizes, int(batch_size), data.outputs)
-    return curves
+                    self.stack.write_back(j, self.nets[m])
+                self.nets[m].eval()
+        return stop
+
+    def _reason(self, m: int, epoch: int, loss: float, better: bool, hooked: bool) -> str:
+        """Why member ``m`` stops after this epoch ("" if it goes on); early stopping's reason first."""
+        reason = self.stopping.reason(m, loss, better)
+        if not reason and epoch + 1 >= self.max_epochs[m]:
+            reason = "max_epochs"
+        if not reason and self.curves[m].steps >= self.budget[m]:
+            reason = "max_steps"
+        if not reason and hooked:
+            reason = "hook"
+        return reason
+
+    def drop(self, stop: np.ndarray) -> None:
+        """The finished members out of the stack, its optimiser and data: they cost nothing more."""
+        rest = np.flatnonzero(~stop)
+        index = torch.from_numpy(rest)
+        self.stack.keep(index)
+        self.opt.keep(index, self.stack.flat, self.stack.grad)
+        self.data.keep(rest)
+        self.val.keep(rest)
+        self.alive = self.alive[rest]
+        if len(self.alive):
+            self.plan = _Plan(self.data.sizes, self.batch, self.data.outputs)
 
 
 def _generator(state: torch.Tensor | None) -> torch.Generator:

@@ -10,7 +10,7 @@ from omegaconf import DictConfig
 from hhi_ml.dataset.io import read_manifest, read_participant, resolve_participants
 from hhi_ml.describe import describe_table, pearson_matrix, sample_counts, window_signature
 from hhi_ml.io_utils import write_csv_atomic
-from hhi_ml.study.thesis import APPENDIX_A
+from hhi_ml.study.published import APPENDIX_A
 
 
 def run(cfg: DictConfig) -> Path:

@@ -24,10 +24,10 @@ from hhi_ml.tracking.models import load_decoder
 from hhi_ml.tracking.runs import configure, resolve_model_uri
 
 
-def _print_ready(server) -> None:
-    control = server.control.address if server.control else None
-    print(f"serving {server.slot.active.uri} ({server.slot.participant or 'participant unknown'}) from "
-          f"{server.source.kind} at {server.source.rate_hz:g} Hz → decoder {server.slot.sample_rate_hz:g} Hz"
+def _print_ready(loop) -> None:
+    control = loop.control.address if loop.control else None
+    print(f"serving {loop.slot.active.uri} ({loop.slot.participant or 'participant unknown'}) from "
+          f"{loop.source.kind} at {loop.source.rate_hz:g} Hz → decoder {loop.slot.sample_rate_hz:g} Hz"
           + (f"; control on {control[0]}:{control[1]}" if control else ""), flush=True)
 
 
@@ -37,16 +37,16 @@ class Terminated(KeyboardInterrupt):
 
 @contextlib.contextmanager
 def sigterm_ends_the_session(holder: dict):
-    """While serving, SIGTERM asks the loop to end as a first Ctrl-C does (``holder["server"]``,
+    """While serving, SIGTERM asks the loop to end as a first Ctrl-C does (``holder["loop"]``,
     once it is up); before that, or the second time, it aborts (:class:`Terminated`)."""
     if threading.current_thread() is not threading.main_thread():  # signals reach the main thread only
         yield
         return
 
     def handler(signum, _frame):
-        server = holder.get("server")
-        if server is None or not server.interrupt(f"signal {signal.Signals(signum).name}"):
-            raise Terminated(f"a second {signal.Signals(signum).name}" if server else signal.Signals(signum).name)
+        loop = holder.get("loop")
+        if loop is None or not loop.interrupt(f"signal {signal.Signals(signum).name}"):
+            raise Terminated(f"a second {signal.Signals(signum).name}" if loop else signal.Signals(signum).name)
 
     previous = signal.signal(signal.SIGTERM, handler)
     try:
@@ -64,9 +64,9 @@ def run(cfg: DictConfig) -> dict:
     configure(cfg.tracking.uri, cfg.tracking.artifacts, cfg.tracking.experiment)
     holder: dict = {}
 
-    def ready(server) -> None:
-        holder["server"] = server
-        _print_ready(server)
+    def ready(loop) -> None:
+        holder["loop"] = loop
+        _print_ready(loop)
 
     try:
         with sigterm_ends_the_session(holder):

@@ -89,3 +89,10 @@ class Reader(Protocol):
     """
 
     def read(self, input: Path, options: Mapping[str, Any]) -> list[RawBlock]: ...
+
+
+def options_get(options: Mapping[str, Any] | None, key: str, default: Any = None) -> Any:
+    """A reader's option ``key``, or ``default`` when it is absent or null (a YAML ``key:`` left empty
+    in ``conf/importer/<format>.yaml`` means "the default", not None)."""
+    value = options.get(key, default) if options is not None else default
+    return default if value is None else value

@@ -1,4 +1,4 @@
-r"""OptiTrack Motive CSV exports of rigid bodies, and the ``motive_daq`` recording-day reader.
+r"""OptiTrack Motive CSV exports of rigid bodies (importers/motive_daq.py pairs them with DAQ logs).
 
 A Motive export (format 1.2x, Motive 2 and 3) starts with one key/value line::
 
@@ -27,7 +27,6 @@ import io
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
 
 import numpy as np
 
@@ -268,30 +267,3 @@ def euler_from_quat(quat: np.ndarray, order: str = "XYZ") -> np.ndarray:
     for k, axis in enumerate(order):
         out[:, "XYZ".index(axis)] = angles[:, k]
     return out
-
-
-def participant_from_name(name: str) -> str | None:
-    """'P03_block2.csv' → 'P03', 'Part3_Block2' → 'P03', 'Participant 6 …' → 'P06'."""
-    match = re.search(r"(?:^|[^A-Za-z])P(?:art(?:icipant)?)?[ _-]?(\d{1,3})(?!\d)", name, re.IGNORECASE)
-    return f"P{int(match.group(1)):02d}" if match else None
-
-
-def block_from_name(name: str) -> int | None:
-    """'P03_block2.csv', 'Part3_Block2', 'block-02' → the block number."""
-    match = re.search(r"block[ _-]?(\d+)", name, re.IGNORECASE)
-    return int(match.group(1)) if match else None
-
-
-def options_get(options: Mapping[str, Any], key: str, default: Any = None) -> Any:
-    value = options.get(key, default) if options is not None else default
-    return default if value is None else value
-
-
-def __getattr__(name: str):
-    # The registry names the format's reader "motive:READER"; it lives in motive_daq.py (the day
-    # folder: pairing, DAQ, calibration, session.yaml), which imports this module.
-    if name == "READER":
-        from hhi_ml.importers.motive_daq import READER
-
-        return READER
-    raise AttributeError(name)

@@ -18,11 +18,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from hhi_ml.errors import HhiError
-from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
+from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock, options_get
 from hhi_ml.importers.daq import (find_calibration, header_rate, read_calibration, read_daq_log,
                                   scale_matrix, volts_to_wrench)
-from hhi_ml.importers.motive import (block_from_name, is_motive_csv, options_get, participant_from_name,
-                                     read_motive_csv)
+from hhi_ml.importers.motive import is_motive_csv, read_motive_csv
+from hhi_ml.importers.naming import block_from_name, participant_from_name
 from hhi_ml.importers.session import SESSION_FILE, Session, apply_session, load_session
 
 IGNORED_SUFFIXES = {".cal", ".yaml", ".yml", ".md", ".json", ".pdf", ".doc", ".docx", ".png", ".jpg", ".tak"}

@@ -26,9 +26,10 @@ from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
 from hhi_ml.importers.bias import BiasEstimate, estimate_bias
 from hhi_ml.importers.frames import body_heading, circular_mean, heading_offset, initial_direction, to_floor
 from hhi_ml.importers.options import PipelineOptions
-from hhi_ml.importers.timebase import UniformSignal, bridge_nan, fit_clock, grid, unwrap_nan
+from hhi_ml.importers.timebase import UniformSignal, fit_clock, grid, unwrap_nan
 from hhi_ml.importers.trial import Segment, finish_trial
 from hhi_ml.importers.trials import Walk, detect_walks, floor_speed, screen_walks
+from hhi_ml.signals import bridge_nan
 
 VOID_MARKED = "marked void by the recording (file name or session.yaml)"
 
@@ -138,39 +139,38 @@ def process_block(raw: RawBlock, opts: PipelineOptions, participant: str) -> tup
               "channels": list(raw.channels), "trials": [], "dropped": [], "status": "kept"}
     _check_raw(raw, where)
     if raw.trial_rows is not None:
-        segments = _pre_cut(raw, opts, where, report)
-        walking_frame = True
+        segments, walking_frame = _pre_cut(raw, opts, where, report), True
     else:
-        segments = _continuous(raw, opts, where, report)
-        walking_frame = raw.walking_frame
+        segments, walking_frame = _continuous(raw, opts, where, report), raw.walking_frame
     if report["status"] == "void":
         return [], report
-    frames = []
-    angles = []
     for seg in segments:
         if seg.trial in raw.void_trials:
             report["trials"].append({"trial": seg.trial, "status": "void", "cause": VOID_MARKED,
                                      "start_s": round(seg.start_s, 3)})
-            continue
-        if not walking_frame and raw.angle_deg is None and opts.rotation.per == "block":
-            angles.append(initial_direction(seg.xy, opts.rotation.fit_m)[0])
-    block_angle = None
-    if raw.angle_deg is not None:
-        block_angle = np.radians(float(raw.angle_deg))
-    elif angles:
-        block_angle = circular_mean(np.array(angles))
+    kept = [seg for seg in segments if seg.trial not in raw.void_trials]
+    angle = _block_angle(raw, opts, kept, walking_frame)
     given = [t for t, _, _ in raw.trial_rows or []]  # a trial voided before it became a segment keeps its number
     numbers = iter(range(max([s.trial for s in segments] + given, default=0) + 1, 10 ** 6))  # parts of split trials
-    for seg in segments:
-        if seg.trial in raw.void_trials:
-            continue
+    frames = []
+    for seg in kept:
         made, entries = finish_trial(seg, opts, participant, raw.block, walking_frame=walking_frame,
-                                     angle=block_angle, next_number=lambda: next(numbers))
+                                     angle=angle, next_number=lambda: next(numbers))
         frames.extend(made)
         report["trials"].extend(entries)
     report["trials"].sort(key=lambda e: e["trial"])
     report["kept_trials"] = sum(1 for e in report["trials"] if e["status"] != "void")
     return frames, report
+
+
+def _block_angle(raw: RawBlock, opts: PipelineOptions, kept: list[Segment], walking_frame: bool) -> float | None:
+    """The floor rotation the block's trials share: given by the recording, or (``rotation.per=block``,
+    not yet in the walking frame) the circular mean of their initial walking directions; else None."""
+    if raw.angle_deg is not None:
+        return np.radians(float(raw.angle_deg))
+    if walking_frame or opts.rotation.per != "block" or not kept:
+        return None
+    return circular_mean(np.array([initial_direction(seg.xy, opts.rotation.fit_m)[0] for seg in kept]))
 
 
 def _pre_cut(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) -> list[Segment]:
@@ -204,38 +204,10 @@ def _pre_cut(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) -> 
 
 
 def _continuous(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) -> list[Segment]:
-    rate, jitter = opts.sample_rate_hz, opts.clock.max_jitter_s
-    pclock = fit_clock(raw.pose_time, f"{where} pose", rate_hz=raw.pose_rate_hz, n=len(raw.position),
-                       lines=raw.pose_lines, max_jitter_s=jitter)
-    wclock = fit_clock(raw.wrench_time, f"{where} wrench", rate_hz=raw.wrench_rate_hz, n=len(raw.wrench),
-                       lines=raw.wrench_lines, max_jitter_s=jitter)
-    report["clock"] = {"pose": pclock.describe(), "wrench": wclock.describe()}
-    # each record's time counts from its own first sample: that is what a lag (the study's
-    # "force shifted up 1.98 s") and given trial times refer to
-    pclock, wclock = replace(pclock, t0=0.0), replace(wclock, t0=0.0)
-    if raw.walking_frame:
-        floor, height = np.asarray(raw.position, float)[:, :2], np.zeros(len(raw.position))
-        yaw = raw.heading if raw.heading is not None else np.full(len(floor), np.nan)
-    else:
-        floor, height = to_floor(raw.position, raw.up_axis)
-        yaw = body_heading(raw.orientation, raw.up_axis, opts.frame.heading_axis)
-    columns = [floor, height[:, None], unwrap_nan(yaw)[:, None]]
-    follower = raw.follower_position is not None
-    if follower:
-        f_floor, _ = to_floor(raw.follower_position, raw.up_axis)
-        f_yaw = body_heading(raw.follower_orientation, raw.up_axis, opts.frame.heading_axis) \
-            if raw.follower_orientation is not None else np.full(len(f_floor), np.nan)
-        columns += [f_floor, unwrap_nan(f_yaw)[:, None]]
-    cut, order = opts.antialias.cutoff, opts.antialias.order
-    tp = grid(pclock.t0, pclock.end, rate)
-    pose = UniformSignal.prepare(pclock, np.column_stack(columns), rate, cut, order).at(tp)
-    wsig = UniformSignal.prepare(wclock, raw.wrench, rate, cut, order)
-    tw = grid(wclock.t0, wclock.end, rate)
-    wrench_w = wsig.at(tw)
-    report["resampled"] = {
-        "pose": f"{pclock.rate_hz:.6g} Hz → {rate:g} Hz",
-        "wrench": f"{wclock.rate_hz:.6g} Hz → {rate:g} Hz" + (f", low-pass {wsig.filtered_hz:g} Hz" if wsig.filtered_hz else ""),
-    }
+    """Trials cut from a continuous recording: both streams on the grid, the bias, the walks, the
+    heading offset and the force aligned to the motion (steps 1–4 of the module docstring)."""
+    pclock, wclock = _clocks(raw, opts, where, report)
+    tp, pose, tw, wrench_w, wsig = _on_grid(raw, opts, pclock, wclock, report)
     # dropped force samples are NaN on the grid; the quiet stretches are judged across them
     bias = _bias(raw, opts, bridge_nan(wrench_w), tw[0])
     report["bias"] = bias.describe()
@@ -247,38 +219,104 @@ def _continuous(raw: RawBlock, opts: PipelineOptions, where: str, report: dict) 
     direction = walks[0].direction
     if not np.isfinite(direction):
         direction = initial_direction(xy[walks[0].start:walks[0].stop], opts.rotation.fit_m)[0]
+    offset_rad = _heading_offset_rad(raw, opts, xy, yaw, report)
+    alignment = _align(raw, opts, where, tp, xy, pose[:, 2], tw, wrench_w, bias, direction, walks[0].start)
+    report["alignment"] = alignment.describe()
+    if _voided_as_weak(alignment, opts, where, report):
+        return []
+    wrench = wsig.at(tp + alignment.lag_s) - np.nan_to_num(bias.value)
+    present = np.array([c in raw.channels for c in WRENCH_CHANNELS])
+    wrench[:, ~present] = np.nan
+    return _walk_segments(raw, walks, tp, pose, wrench, offset_rad)
+
+
+def _clocks(raw: RawBlock, opts: PipelineOptions, where: str, report: dict):
+    """The pose's and the wrench's device clocks, fitted, each counting from its own first sample."""
+    jitter = opts.clock.max_jitter_s
+    pclock = fit_clock(raw.pose_time, f"{where} pose", rate_hz=raw.pose_rate_hz, n=len(raw.position),
+                       lines=raw.pose_lines, max_jitter_s=jitter)
+    wclock = fit_clock(raw.wrench_time, f"{where} wrench", rate_hz=raw.wrench_rate_hz, n=len(raw.wrench),
+                       lines=raw.wrench_lines, max_jitter_s=jitter)
+    report["clock"] = {"pose": pclock.describe(), "wrench": wclock.describe()}
+    # each record's time counts from its own first sample: that is what a lag (the study's
+    # "force shifted up 1.98 s") and given trial times refer to
+    return replace(pclock, t0=0.0), replace(wclock, t0=0.0)
+
+
+def _pose_columns(raw: RawBlock, opts: PipelineOptions) -> np.ndarray:
+    """[floor x, y, height, heading] of the leader, then [x, y, heading] of a tracked follower."""
+    if raw.walking_frame:
+        floor, height = np.asarray(raw.position, float)[:, :2], np.zeros(len(raw.position))
+        yaw = raw.heading if raw.heading is not None else np.full(len(floor), np.nan)
+    else:
+        floor, height = to_floor(raw.position, raw.up_axis)
+        yaw = body_heading(raw.orientation, raw.up_axis, opts.frame.heading_axis)
+    columns = [floor, height[:, None], unwrap_nan(yaw)[:, None]]
+    if raw.follower_position is not None:
+        f_floor, _ = to_floor(raw.follower_position, raw.up_axis)
+        f_yaw = body_heading(raw.follower_orientation, raw.up_axis, opts.frame.heading_axis) \
+            if raw.follower_orientation is not None else np.full(len(f_floor), np.nan)
+        columns += [f_floor, unwrap_nan(f_yaw)[:, None]]
+    return np.column_stack(columns)
+
+
+def _on_grid(raw: RawBlock, opts: PipelineOptions, pclock, wclock, report: dict):
+    """The pose on its dataset-rate grid ``tp``, the wrench on its own ``tw`` (and as a signal to
+    read again at the aligned times), each anti-aliased when decimated."""
+    rate, cut, order = opts.sample_rate_hz, opts.antialias.cutoff, opts.antialias.order
+    tp = grid(pclock.t0, pclock.end, rate)
+    pose = UniformSignal.prepare(pclock, _pose_columns(raw, opts), rate, cut, order).at(tp)
+    wsig = UniformSignal.prepare(wclock, raw.wrench, rate, cut, order)
+    tw = grid(wclock.t0, wclock.end, rate)
+    report["resampled"] = {
+        "pose": f"{pclock.rate_hz:.6g} Hz → {rate:g} Hz",
+        "wrench": f"{wclock.rate_hz:.6g} Hz → {rate:g} Hz" + (f", low-pass {wsig.filtered_hz:g} Hz" if wsig.filtered_hz else ""),
+    }
+    return tp, pose, tw, wsig.at(tw), wsig
+
+
+def _heading_offset_rad(raw: RawBlock, opts: PipelineOptions, xy: np.ndarray, yaw: np.ndarray, report: dict) -> float:
+    """The marker body's heading offset from the walking direction (``frame.heading_offset_deg``)."""
     offset = opts.frame.heading_offset_deg
     if raw.walking_frame:
         offset_rad = 0.0
     elif offset == "auto":
-        offset_rad = heading_offset(xy, yaw, rate, opts.trials.start_speed)
+        offset_rad = heading_offset(xy, yaw, opts.sample_rate_hz, opts.trials.start_speed)
         if not np.isfinite(offset_rad):
             offset_rad = 0.0
             report["notes"].append("heading offset: no walking sample with an orientation; 0° used")
     else:
         offset_rad = np.radians(float(offset))
     report["heading_offset_deg"] = round(float(np.degrees(offset_rad)), 3)
-    alignment = _align(raw, opts, where, tp, xy, pose[:, 2], tw, wrench_w, bias, direction, walks[0].start)
-    report["alignment"] = alignment.describe()
+    return offset_rad
+
+
+def _voided_as_weak(alignment: Alignment, opts: PipelineOptions, where: str, report: dict) -> bool:
+    """Whether a weak cross-correlation voids the block (``align.on_weak``: error, void, or use with a note)."""
     weak = alignment.method == "xcorr" and (abs(alignment.peak or 0.0) < opts.align.min_peak or alignment.at_limit)
-    if weak:
-        why = (f"force/motion alignment is weak: correlation peak {alignment.peak:.2f} "
-               f"(pipeline.align.min_peak={opts.align.min_peak:g})" + (" at the ±max_lag_s search limit" if alignment.at_limit else ""))
-        if opts.align.on_weak == "error":
-            raise HhiError(f"{where}: {why}; give the lag in session.yaml or set pipeline.align.on_weak=void")
-        if opts.align.on_weak == "void":
-            report.update(status="void", cause=why)
-            return []
-        report["notes"].append(why + "; used anyway (pipeline.align.on_weak=use)")
-    wrench = wsig.at(tp + alignment.lag_s) - np.nan_to_num(bias.value)
-    present = np.array([c in raw.channels for c in WRENCH_CHANNELS])
-    wrench[:, ~present] = np.nan
+    if not weak:
+        return False
+    why = (f"force/motion alignment is weak: correlation peak {alignment.peak:.2f} "
+           f"(pipeline.align.min_peak={opts.align.min_peak:g})" + (" at the ±max_lag_s search limit" if alignment.at_limit else ""))
+    if opts.align.on_weak == "error":
+        raise HhiError(f"{where}: {why}; give the lag in session.yaml or set pipeline.align.on_weak=void")
+    if opts.align.on_weak == "void":
+        report.update(status="void", cause=why)
+        return True
+    report["notes"].append(why + "; used anyway (pipeline.align.on_weak=use)")
+    return False
+
+
+def _walk_segments(raw: RawBlock, walks: list[Walk], tp: np.ndarray, pose: np.ndarray, wrench: np.ndarray,
+                   offset_rad: float) -> list[Segment]:
+    """One segment per walk, numbered from 1, headings turned by the offset (the follower's too)."""
+    xy, yaw = pose[:, :2], pose[:, 3]
     segments = []
     for number, w in enumerate(walks, start=1):
         rows = slice(w.start, w.stop)
         seg = Segment(trial=number, t=tp[rows], xy=xy[rows], heading=yaw[rows] + offset_rad, wrench=wrench[rows],
                       channels=raw.channels, start_s=float(tp[w.start]))
-        if follower:
+        if raw.follower_position is not None:
             seg.follower = (pose[rows, 4:6], pose[rows, 6] + offset_rad)
         segments.append(seg)
     return segments

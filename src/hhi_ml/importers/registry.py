@@ -11,9 +11,10 @@ import importlib
 from hhi_ml.errors import HhiError
 from hhi_ml.importers.base import Reader
 
-#: format name → "module:attribute" of its Reader (imported lazily). ``motive_daq`` and ``rosbag``
-#: are importers/motive_daq.py (with motive.py, daq.py, session.py) and importers/rosbag.py: each
-#: defines a module-level ``READER`` with ``read(input, options) -> list[RawBlock]``.
+#: format name → "module:attribute" of its Reader (imported lazily), always the module that defines
+#: it, never a re-export (a reader reached through another module ties the two into a circle).
+#: ``motive_daq`` and ``rosbag`` are importers/motive_daq.py (with motive.py, daq.py, session.py) and
+#: importers/rosbag.py: each defines a module-level ``READER`` with ``read(input, options) -> list[RawBlock]``.
 FORMATS: dict[str, str] = {
     "thesis": "hhi_ml.importers.thesis:READER",
     "wrench_pose_csv": "hhi_ml.importers.wrench_pose_csv:READER",

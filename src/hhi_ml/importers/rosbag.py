@@ -26,9 +26,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from hhi_ml.errors import HhiError
-from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock
+from hhi_ml.importers.base import WRENCH_CHANNELS, RawBlock, options_get
 from hhi_ml.importers.frames import resample_pose
-from hhi_ml.importers.motive import block_from_name, options_get, participant_from_name
+from hhi_ml.importers.naming import block_from_name, participant_from_name
 from hhi_ml.importers.session import SESSION_FILE, Session, apply_session, load_session
 from hhi_ml.importers.timebase import check_stamps, nominal_period, sample_index
 

@@ -24,9 +24,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import signal
 
 from hhi_ml.errors import HhiError
+from hhi_ml.signals import lowpass
 
 
 @dataclass(frozen=True)
@@ -311,38 +311,6 @@ def grid(start: float, stop: float, rate_hz: float) -> np.ndarray:
     """Times start, start + 1/rate, … up to ``stop`` (inclusive within a nanosecond)."""
     count = int(np.floor((stop - start) * rate_hz + 1e-6)) + 1
     return start + np.arange(max(count, 0)) / rate_hz
-
-
-def _fill_for_filtering(column: np.ndarray) -> np.ndarray:
-    good = np.isfinite(column)
-    if good.all() or not good.any():
-        return column
-    idx = np.arange(column.size)
-    return np.interp(idx, idx[good], column[good])
-
-
-def bridge_nan(values: np.ndarray) -> np.ndarray:
-    """Each column's NaN runs bridged linearly (a column of NaN only stays so): for estimates
-    that need every sample, such as the quiet stretches of the bias."""
-    values = np.asarray(values, dtype=float)
-    return np.column_stack([_fill_for_filtering(values[:, j]) for j in range(values.shape[1])])
-
-
-def lowpass(values: np.ndarray, rate_hz: float, cutoff_hz: float, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth low-pass along axis 0; NaN samples are kept NaN."""
-    values = np.asarray(values, dtype=float)
-    if cutoff_hz >= 0.5 * rate_hz or values.shape[0] < 3 * (2 * order + 1):
-        return values.copy()
-    sos = signal.butter(order, cutoff_hz, fs=rate_hz, output="sos")
-    out = np.empty_like(values)
-    for j in range(values.shape[1]):
-        column = values[:, j]
-        if not np.isfinite(column).any():
-            out[:, j] = column
-            continue
-        filtered = signal.sosfiltfilt(sos, _fill_for_filtering(column))
-        out[:, j] = np.where(np.isfinite(column), filtered, np.nan)
-    return out
 
 
 @dataclass

@@ -108,25 +108,40 @@ class AxisLimits:
 
 @dataclass(frozen=True)
 class EnvelopeConfig:
+    """Built from conf/envelope/<name>.yaml only: no limit, timeout or guard time has a default here,
+    so what a robot is served with is what its YAML says (tests/test_defaults_from_yaml.py)."""
+
     linear: AxisLimits
     angular: AxisLimits
-    limited_fraction: float = 0.3
-    timeout_s: float = 0.1
-    healthy_s: float = 0.5
-    clear_s: float = 0.5
-    stop_after_s: float = 2.0
+    limited_fraction: float
+    timeout_s: float
+    healthy_s: float
+    clear_s: float
+    stop_after_s: float
 
     @classmethod
     def from_dict(cls, data: dict, key: str = "envelope") -> "EnvelopeConfig":
         d = dict(data)
-        watchdog, guard = dict(d.pop("watchdog", {})), dict(d.pop("guard", {}))
-        cfg = cls(AxisLimits.from_dict(dict(d.pop("linear")), f"{key}.linear"),
-                  AxisLimits.from_dict(dict(d.pop("angular")), f"{key}.angular"),
-                  limited_fraction=float(d.pop("limited_fraction", 0.3)),
-                  timeout_s=float(watchdog.get("timeout_ms", 100)) / 1000,
-                  healthy_s=float(watchdog.get("healthy_ms", 500)) / 1000,
-                  clear_s=float(guard.get("clear_ms", 500)) / 1000,
-                  stop_after_s=float(guard.get("stop_after_s", 2.0)))
+
+        def value(*path: str) -> float:
+            node = d
+            for name in path:
+                node = node.get(name) if isinstance(node, dict) else None
+            if node is None:
+                raise HhiError(f"{key}.{'.'.join(path)}: missing (conf/envelope/walking.yaml has every key of an "
+                               f"envelope)")
+            try:
+                return float(node)
+            except (TypeError, ValueError):
+                raise HhiError(f"{key}.{'.'.join(path)}={node!r}: expected a number") from None
+
+        cfg = cls(AxisLimits.from_dict(dict(d.get("linear") or {}), f"{key}.linear"),
+                  AxisLimits.from_dict(dict(d.get("angular") or {}), f"{key}.angular"),
+                  limited_fraction=value("limited_fraction"),
+                  timeout_s=value("watchdog", "timeout_ms") / 1000,
+                  healthy_s=value("watchdog", "healthy_ms") / 1000,
+                  clear_s=value("guard", "clear_ms") / 1000,
+                  stop_after_s=value("guard", "stop_after_s"))
         if not 0 < cfg.limited_fraction <= 1:
             raise HhiError(f"{key}.limited_fraction={cfg.limited_fraction}: expected a fraction in (0, 1]")
         if not (cfg.timeout_s > 0 and cfg.healthy_s >= 0 and cfg.clear_s >= 0):

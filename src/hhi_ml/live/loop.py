@@ -81,7 +81,9 @@ def _take(events) -> list:
     return items
 
 
-class Server:
+class ControlLoop:
+    """The control loop of one serving session: each wrench sample in, a safe command out (the rules above)."""
+
     def __init__(self, *, source, slot, resampler, shaper, envelope, sinks, ranges, control=None,
                  recorder=None, status=None, switch=None, duration_s=None, deadline_s=None, end_when_exhausted=True,
                  max_batch: int = 4096, stop_timeout_s: float = 5.0, realtime_priority: int | None = None,

@@ -24,6 +24,7 @@ import urllib.request
 
 import numpy as np
 
+from hhi_ml.config import conf_values
 from hhi_ml.errors import HhiError
 from hhi_ml.live import rdt
 from hhi_ml.live.arrival import ArrivalRate, measure
@@ -95,12 +96,17 @@ def config_calibration(src: dict, address: tuple[str, int], timeout_s: float = 2
     return stated
 
 
+# Built outside serve too (tests, benchmarks): its defaults are conf/source/netft.yaml's, not a copy.
+_YAML = conf_values("source/netft.yaml")
+
+
 class NetFTSource:
     kind = "netft"
 
     def __init__(self, address: tuple[str, int], rate_hz: float, calibration: rdt.Calibration, channels,
-                 clock: Clock, *, start_attempts: int = 5, retry_s: float = 0.1, bias_on_start: bool = False,
-                 restart_after_s: float = 1.0, rate_tolerance: float = 0.05):
+                 clock: Clock, *, start_attempts: int = _YAML["start_attempts"], retry_s: float = _YAML["retry_ms"] / 1000,
+                 bias_on_start: bool = _YAML["bias_on_start"], restart_after_s: float = 1.0,
+                 rate_tolerance: float = _YAML["rate_tolerance"]):
         if not rate_hz > 0:
             raise HhiError(f"source.rate_hz={rate_hz}: expected the sensor's RDT output rate in Hz (> 0)")
         self.address, self.rate_hz, self.clock = address, float(rate_hz), clock

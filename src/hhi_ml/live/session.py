@@ -142,7 +142,7 @@ class SessionRecorder:
                     for part in parts:  # one chunk at a time: an hour at 7 kHz need not fit in memory
                         writer.write_table(pq.read_table(part, schema=SCHEMAS[table]))
         if rosbag:
-            from hhi_ml.live.rosbag import write_rosbag
+            from hhi_ml.live.bag_writer import write_rosbag
 
             write_rosbag(self.directory, float(self.meta.get("clock_offset_s", 0.0)))
         write_text_atomic(json.dumps({**self.meta, "finished": True, "summary": summary}, indent=2, default=str),

@@ -14,12 +14,16 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from hhi_ml.config import conf_values
 from hhi_ml.errors import HhiError
 from hhi_ml.live.arrival import ArrivalRate, measure
 from hhi_ml.live.batch import CHANNELS, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, gap_of, place
 from hhi_ml.live.net import Clock, Receiver, json_object, udp_bound
 from hhi_ml.live.rdt import classify_status
 from hhi_ml.live.sequence import SourceTime, StreamTracker, stamp_step
+
+# Built outside serve too (tests, benchmarks): their defaults are conf/source/<kind>.yaml's, not copies.
+_UDP, _LSL = conf_values("source/udp.yaml"), conf_values("source/lsl.yaml")
 
 _STATUS_NAMES = {"healthy": HEALTHY, "warning": WARNING, "fault": FAULT}
 SEQ_LIMIT = 2**62  # a larger "seq" is not a sample counter (and its steps would overflow int64 columns)
@@ -82,7 +86,8 @@ class UdpJsonSource:
 
     kind = "udp"
 
-    def __init__(self, address: tuple[str, int], rate_hz: float, clock: Clock, *, rate_tolerance: float = 0.05):
+    def __init__(self, address: tuple[str, int], rate_hz: float, clock: Clock, *,
+                 rate_tolerance: float = _UDP["rate_tolerance"]):
         if not rate_hz > 0:
             raise HhiError(f"source.rate_hz={rate_hz}: expected the sender's sample rate in Hz (> 0)")
         self.address, self.rate_hz = address, float(rate_hz)
@@ -235,7 +240,7 @@ class LslSource:
     poll_s = 0.001  # pull_chunk does not block: look again after this long
 
     def __init__(self, inlet, labels: list[str], channels, rate_hz: float, name: str = "lsl", *,
-                 rate_tolerance: float = 0.05):
+                 rate_tolerance: float = _LSL["rate_tolerance"]):
         spec = labels if labels and all(label.lstrip("+-") in CHANNELS for label in labels) else list(channels)
         self.inlet = inlet
         self.targets, self.signs = channel_map(spec, "source.channels")
@@ -252,7 +257,7 @@ class LslSource:
 
     @classmethod
     def find(cls, name: str | None, stream_type: str | None, channels, resolve_timeout_s: float,
-             rate_hz=None, rate_tolerance: float = 0.05) -> "LslSource":
+             rate_hz=None, rate_tolerance: float = _LSL["rate_tolerance"]) -> "LslSource":
         problem = lsl_available()
         if problem:
             raise HhiError(f"source=lsl: the Lab Streaming Layer library does not load here ({problem}); "

@@ -26,7 +26,7 @@ NOT_IN_KEY = ("paths", "tracking", "trainer.threads", "trainer.progress", "run_n
 # content hash; what plans jobs, analyses or serves their results never runs inside one. So a
 # report sentence edited in study/ retrains nothing; an edit under models/ retrains everything.
 NOT_TRAINING_CODE = ("sim", "importers", "robot", "study", "commands", "tuning", "live", "playback", "retrain",
-                     "bench.py", "cli.py", "describe.py", "tables.py")
+                     "bench", "cli.py", "describe.py", "tables.py")
 
 
 # A decoder trained in the loop also depends on the closed loop it was trained in: the simulated
@@ -65,6 +65,26 @@ def loop_code_version() -> str:
     import hhi_ml
 
     return f"{hhi_ml.__version__}+{source_hash(Path(hhi_ml.__file__).resolve().parent, NOT_LOOP_CODE)}"
+
+
+# What a study's analyses between grids (Q2's dead time, Q3's playback) run: everything but the
+# readers of recordings, the verbs, serving, sweeps, retraining and the benchmarks.
+NOT_ANALYSIS_CODE = ("importers", "commands", "live", "tuning", "retrain", "bench", "bench.py", "cli.py")
+
+
+@functools.lru_cache(maxsize=1)
+def analysis_code_version() -> str:
+    """:func:`code_version` of a study's analyses (their code includes the study's and the playback's)."""
+    import hhi_ml
+
+    return f"{hhi_ml.__version__}+{source_hash(Path(hhi_ml.__file__).resolve().parent, NOT_ANALYSIS_CODE)}"
+
+
+def analysis_key(parts: Any, data_hash: str) -> str:
+    """The key of one analysis result: what determines it (``parts``: decoders' run ids, options, …),
+    the data's hash and the analysis code."""
+    payload = {"parts": _plain(parts), "data": data_hash, "code": analysis_code_version()}
+    return hashlib.sha1(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:20]
 
 
 def _plain(value: Any) -> Any:

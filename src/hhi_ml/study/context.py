@@ -23,6 +23,7 @@ OUTPUT_LABELS = {"omega": "ω", "v": "v", "wheel_left": "left wheel", "wheel_rig
 LOG_MODELS = ("reused", "all")
 # A grid run's figures: the two a researcher clicks on (≈ 0.2 s of CPU each at the default dpi).
 GRID_PLOTS = "[predicted_vs_actual,loss_curves]"
+CACHE = "cache"  # a question parent run's folder of kept analysis results (StudyContext.map_keyed)
 
 
 def output_label(output: str) -> str:
@@ -126,6 +127,43 @@ class StudyContext:
             out[i] = result
         return out
 
+    def map_keyed(self, question: str, fn, items, parts: Sequence, costs: Sequence[float] | None = None) -> list:
+        """:meth:`map`, with every result kept: item i's is stored on the question's parent run as
+        ``cache/<key>.json`` (key: ``parts[i]`` — what determines it, e.g. the decoders' run ids and the
+        options —, the data's hash and the analysis code, ``orchestration.keys.analysis_key``) and a
+        resumed study reads it back instead of computing it again, as it does a finished decoder.
+
+        ``items``: a sequence, or a callable ``i → item`` so that nothing is prepared for a result
+        that is read back. Results must be JSON; fresh ones come back as read-back ones do (through JSON).
+        """
+        import json
+
+        import mlflow
+
+        from hhi_ml.orchestration.keys import analysis_key
+
+        keys = [analysis_key(part, self.data_hash) for part in parts]
+        client, parent = self.study.client, self.study.parent(question)
+        stored = {Path(a.path).name for a in client.list_artifacts(parent, CACHE)}
+        root = client.get_run(parent).info.artifact_uri
+        out: list = [None] * len(keys)
+        todo = []
+        for i, key in enumerate(keys):
+            try:
+                if f"{key}.json" not in stored:
+                    raise FileNotFoundError(key)
+                out[i] = mlflow.artifacts.load_dict(f"{root}/{CACHE}/{key}.json")
+            except Exception:  # not stored, or cut short while it was written: computed again
+                todo.append(i)
+        item = items if callable(items) else items.__getitem__
+        fresh = self.map(fn, [item(i) for i in todo], None if costs is None else [costs[i] for i in todo])
+        for i, result in zip(todo, fresh):
+            out[i] = json.loads(json.dumps(_to_json(result)))  # NaN kept (Python's JSON reads it back)
+            client.log_dict(parent, out[i], f"{CACHE}/{keys[i]}.json")
+        if keys:
+            self.log(f"[{question}] {len(keys)} analyses: {len(keys) - len(todo)} read back, {len(todo)} computed")
+        return out
+
     def figure_png(self, png: bytes, name: str) -> Path:
         """A figure a worker rendered (:func:`png_bytes`), written as :meth:`figure` writes one."""
         from hhi_ml.io_utils import atomic_path
@@ -138,6 +176,21 @@ class StudyContext:
     def figure(self, fig, name: str) -> Path:
         """``fig`` written (atomically) as ``figures/<name>``, and closed."""
         return self.figure_png(png_bytes(fig), name)
+
+
+def _to_json(value):
+    """numpy scalars and arrays → Python, tuples → lists; NaN stays NaN (what an analysis meant by it)."""
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): _to_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _to_json(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 FIGURE_DPI = 110  # the report's figures

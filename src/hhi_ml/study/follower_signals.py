@@ -10,23 +10,18 @@ phase and size drift (stride-to-stride variability, a mis-fitted f₁.₂).
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import sosfiltfilt
+
+from hhi_ml import signals
 
 G_REF = 1.2  # m/s: the speed a step frequency is quoted at
-
-
-@lru_cache(maxsize=32)
-def _butter(hz: float, rate_hz: float, kind: str = "lowpass") -> np.ndarray:
-    return butter(2, np.asarray(hz) / (rate_hz / 2), btype=kind, output="sos")
+ORDER = 2  # of every Butterworth filter here (the prefilter, the gait's 1–4 Hz band), as Q2 has always used
 
 
 def lowpass(values: np.ndarray, hz: float | None, rate_hz: float) -> np.ndarray:
-    if not hz or hz >= rate_hz / 2 or len(values) < 16:
-        return values
-    return sosfiltfilt(_butter(float(hz), float(rate_hz)), values, axis=0)
+    """Q2's zero-phase low-pass (:func:`hhi_ml.signals.lowpass`; unfiltered below 16 samples)."""
+    return signals.lowpass(values, rate_hz, hz, ORDER, min_samples=16)
 
 
 def _gait_clock(speed: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +46,7 @@ def gait_regressors(speed: np.ndarray, rate_hz: float, step_hz: float, segment_s
 
 def step_frequency(speeds: list[np.ndarray], rate_hz: float, band=(1.4, 2.6)) -> float:
     """The step frequency at 1.2 m/s whose gait model explains most of the speeds' 1–4 Hz oscillation."""
-    sos = _butter((1.0, min(4.0, 0.45 * rate_hz)), float(rate_hz), "bandpass")
+    sos = signals.butterworth(ORDER, (1.0, min(4.0, 0.45 * rate_hz)), rate_hz, "bandpass")
     data = [(*_gait_clock(y, rate_hz), sosfiltfilt(sos, y)) for y in speeds]
 
     def explained(f):

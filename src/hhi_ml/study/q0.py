@@ -9,7 +9,7 @@ from hhi_ml.config import override
 from hhi_ml.dataset.schema import WRENCH
 from hhi_ml.describe import describe_table, pearson_matrix
 from hhi_ml.io_utils import write_csv_atomic
-from hhi_ml.study import thesis
+from hhi_ml.study import published
 from hhi_ml.study.context import Section, StudyContext, output_label
 from hhi_ml.tables import to_markdown
 
@@ -107,7 +107,7 @@ def run(ctx: StudyContext, rows: list[dict]) -> Section:
            for m, key in (("R²", "r2"), ("MSE", "mse")) for o in outputs for kind in kinds},
         **{f"{labels[o]} mean±std": f"{r[f'{o}_mean']:.2f}±{r[f'{o}_std']:.2f}" for o in outputs},
         "samples": r["samples"]} for p, r in results.items()}).T.rename_axis("participant")
-    reference = pd.DataFrame(thesis.TABLE_4_2).T.rename_axis("the study").rename(columns={"r2_v": "R² v", "r2_omega": "R² ω",
+    reference = pd.DataFrame(published.TABLE_4_2).T.rename_axis("the study").rename(columns={"r2_v": "R² v", "r2_omega": "R² ω",
                                                                  "mse_v": "MSE v", "mse_omega": "MSE ω"})
     strongest = {o: [max(r[f"pearson_{o}"].items(), key=lambda kv: abs(kv[1])) for r in results.values()]
                  for o in outputs}

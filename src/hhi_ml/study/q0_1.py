@@ -8,7 +8,7 @@ import pandas as pd
 from hhi_ml.config import override
 from hhi_ml.dataset.schema import INPUT_SUBSETS, WRENCH
 from hhi_ml.errors import HhiError
-from hhi_ml.study import thesis
+from hhi_ml.study import published
 from hhi_ml.study.context import Section, StudyContext, output_label
 from hhi_ml.orchestration.runner import Job
 from hhi_ml.tables import to_markdown
@@ -65,8 +65,8 @@ def run(ctx: StudyContext) -> Section:
             f"**Answer.** {verdict}: with the planar axes only, R² changes by "
             + " and ".join(f"{-d.max():+.0f} % to {-d.min():+.0f} % for {output_label(o)}" for o, d in drop.items())
             + " against all six axes "
-            f"(the study reported drops of {thesis.PLANAR_R2_DROP_PCT[0]}–{thesis.PLANAR_R2_DROP_PCT[1]} %: "
-            + ", ".join(f"{k} R² v {v['r2_v']:.3f}, ω {v['r2_omega']:.3f}" for k, v in thesis.TABLE_4_3.items())
+            f"(the study reported drops of {published.PLANAR_R2_DROP_PCT[0]}–{published.PLANAR_R2_DROP_PCT[1]} %: "
+            + ", ".join(f"{k} R² v {v['r2_v']:.3f}, ω {v['r2_omega']:.3f}" for k, v in published.TABLE_4_3.items())
             + ").")
     singles = [s for s in subsets if s.startswith("only_")]
     if singles:

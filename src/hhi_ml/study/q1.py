@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from hhi_ml.config import override
-from hhi_ml.study import thesis
+from hhi_ml.study import published
 from hhi_ml.study.context import Section, StudyContext, output_label
 from hhi_ml.orchestration.runner import Job
 from hhi_ml.tables import to_markdown
@@ -83,7 +83,7 @@ def run(ctx: StudyContext, q0_rows: list[dict]) -> Section:
         md += [f"R² of {label} ([heat map](figures/q1_matrix_r2_{o}.png)):", "", to_markdown(matrices[f"r2_{o}"].rename_axis("decoder of ↓ / scored on →")),
                f"MSE of {label}:", "", to_markdown(matrices[f"mse_{o}"].rename_axis("decoder of ↓ / scored on →"))]
     md += ["The study's Table 4.4 (decoder → data): " + "; ".join(
-        f"{k}: R² v {v['r2_v']:.2f}, ω {v['r2_omega']:.2f}" for k, v in thesis.TABLE_4_4.items()) + ".", ""]
+        f"{k}: R² v {v['r2_v']:.2f}, ω {v['r2_omega']:.2f}" for k, v in published.TABLE_4_4.items()) + ".", ""]
 
     # medians: one badly offset pair can reach R² of −1000 and would swamp a mean
     med = {o: (float(np.median(diag[o])), float(np.median(off[o]))) for o in diag}

@@ -21,7 +21,7 @@ from hhi_ml.dataset.schema import FOLLOWER, WRENCH
 from hhi_ml.errors import HhiError
 from hhi_ml.orchestration.grid import realise_grid
 from hhi_ml.orchestration.runner import Job
-from hhi_ml.study import q2_dead_time, thesis
+from hhi_ml.study import published, q2_dead_time
 from hhi_ml.study.context import Section, StudyContext, output_label
 from hhi_ml.study.dead_time import SOURCES, source_of
 from hhi_ml.study.delay import STATS, best_shift, dead_time, handle_kinematics
@@ -154,8 +154,11 @@ def run(ctx: StudyContext) -> Section:
     options = {"rate_hz": ctx.rate_hz, "labeller": labeller, "source": dt_source, "outputs": list(ctx.outputs),
                "max_lag_ms": float(cfg.deadtime_max_lag_ms), "max_delay_ms": float(dt_cfg.get("max_delay_ms", 300.0)),
                "n_boot": int(dt_cfg.get("n_boot", 200))}
-    delays = dict(zip(ctx.participants, ctx.map(participant_delays, [
-        (ctx.frame(p), ctx.truth(p), options) for p in ctx.participants])))
+    # kept on Q2's parent run, keyed by participant, options, data and code: a resumed study reads them back
+    people = ctx.participants
+    delays = dict(zip(people, ctx.map_keyed(
+        "q2", participant_delays, lambda i: (ctx.frame(people[i]), ctx.truth(people[i]), options),
+        [{"analysis": "participant_delays", "participant": p, "options": options} for p in people])))
     results, estimates, curves = {}, [], {o: {} for o in ctx.outputs}
     change_tables = {o: {} for o in ctx.outputs}
     for p in ctx.participants:
@@ -244,7 +247,7 @@ def report(ctx: StudyContext, estimates, change_tables, results, ranks, headline
         table.columns = [f"{c:g} ms" for c in table.columns]
         md += [f"% change of pooled R² of {output_label(o)} from no shift (coarse grid; as the study's Tables 4.5–4.8):",
                "", to_markdown(table.rename_axis("participant"), floatfmt="+.1f")]
-    md += [f"The study: {thesis.DELAY_FINDING}", ""]
+    md += [f"The study: {published.DELAY_FINDING}", ""]
     parts = []
     for o in ctx.outputs:
         best = np.array([results[p]["by_output"][o]["best_delay_ms"] for p in people])

@@ -11,10 +11,16 @@ Profile keys (``study.q3.*``; the quick values are the defaults): ``trials`` (1 
 ``backends`` ([kinematic] | [kinematic, mujoco]), ``closed_loop`` (true), ``partners`` (other
 participants for the cross-decoder and new-leader cases, 1), ``transients`` (also decoders
 trained on whole trials, ``data.window=false``: false | true), ``figures`` (per-trial figures
-per participant, 1), ``playback`` (extra overrides of conf/playback.yaml, []).
+per participant, 1), ``playback`` (extra overrides of conf/playback.yaml, []); and the loop-trained
+decoders and unseen paths (:mod:`hhi_ml.study.q3_loop`): ``loop_rounds`` (2; null: none),
+``loop_overrides`` ([]), ``unseen_paths`` (a hook and a U-turn), ``unseen_blocks`` (1). Every key is
+the profile's (conf/profile/quick.yaml); a missing one is named. Each playback is kept on Q3's run
+(:meth:`StudyContext.map_keyed`): a resumed study reads it back.
 """
 
 from __future__ import annotations
+
+import base64
 
 import numpy as np
 import pandas as pd
@@ -30,8 +36,6 @@ from hhi_ml.study.context import Section, StudyContext
 from hhi_ml.tables import to_markdown
 from hhi_ml.tracking.models import load_decoder
 
-DEFAULTS = {"trials": 1, "backends": ["kinematic"], "closed_loop": True, "partners": 1, "transients": False,
-            "figures": 1, "playback": []}
 OPEN = (("curvature_corr", "curvature r"), ("heading_agreement", "heading agreement"), ("speed_dtw", "speed DTW [m/s]"),
         ("start_speed_error", "start speed error [m/s]"), ("endpoint_error_m", "end-point error [m]"),
         ("path_rmse_m", "path RMSE [m]"), ("peak_wheel_speed", "peak wheel [rad/s]"), ("limited_fraction", "shaper limited"))
@@ -40,31 +44,31 @@ CLOSED = (("completed_fraction", "completed"), ("progress", "path walked"), ("rm
           ("lag_ms", "lag [ms]"))
 
 
-# Read from the profile only (conf/profile/quick.yaml, the one place of their defaults).
-LOOP_KEYS = ("loop_rounds", "loop_overrides", "unseen_paths", "unseen_blocks")
+# Every key is read from the profile (conf/profile/quick.yaml, the one place of their defaults).
+KEYS = ("trials", "backends", "closed_loop", "partners", "transients", "figures", "playback",
+        "loop_rounds", "loop_overrides", "unseen_paths", "unseen_blocks")
 
 
 def options(ctx: StudyContext) -> dict:
-    opts = {k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}", default=v)) for k, v in DEFAULTS.items()}
-    missing = [k for k in LOOP_KEYS if OmegaConf.select(ctx.cfg, f"study.q3.{k}", default="???") == "???"]
+    missing = [k for k in KEYS if OmegaConf.select(ctx.cfg, f"study.q3.{k}", default="???") == "???"]
     if missing:
         raise HhiError(f"study.q3: missing {', '.join(missing)} (conf/profile/quick.yaml has every Q3 key)")
-    return {**opts, **{k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}")) for k in LOOP_KEYS}}
+    return {k: to_primitive_value(OmegaConf.select(ctx.cfg, f"study.q3.{k}")) for k in KEYS}
 
 
 def to_primitive_value(value):
     return OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value
 
 
-def _decoders(ctx: StudyContext, q0_rows, opts) -> tuple[dict[str, dict[str, dict[str, object]]], dict]:
-    """({variant: {backend: {participant: decoder}}}, {backend: {participant: loop_train.json}}): Q0's
+def _decoders(ctx: StudyContext, q0_rows, opts) -> tuple[dict[str, dict[str, dict[str, str]]], dict]:
+    """({variant: {backend: {participant: decoder URI}}}, {backend: {participant: loop_train.json}}): Q0's
     decoders, whole-trial ones if asked, and those trained in the loop on each robot (played on their own)."""
     rows = q0_rows if q0_rows is not None else ctx.study.train("q0", ctx.per_participant_jobs(),
                                                                describe="one decoder per participant")
     backends = list(opts["backends"])
 
     def on_every_robot(rows):
-        by_person = {r["participant"]: load_decoder(f"runs:/{r['run_id']}/decoder") for r in rows}
+        by_person = {r["participant"]: f"runs:/{r['run_id']}/decoder" for r in rows}
         return {backend: by_person for backend in backends}
 
     out = {"window": on_every_robot(rows)}
@@ -75,9 +79,46 @@ def _decoders(ctx: StudyContext, q0_rows, opts) -> tuple[dict[str, dict[str, dic
     loops: dict = {}
     if opts["loop_rounds"] is not None and opts["closed_loop"]:
         loops = q3_loop.train(ctx, backends, int(opts["loop_rounds"]), opts["loop_overrides"])
-        out["loop"] = {backend: {p: load_decoder(f"runs:/{r['final_run_id']}/decoder") for p, r in by.items()}
+        out["loop"] = {backend: {p: f"runs:/{r['final_run_id']}/decoder" for p, r in by.items()}
                        for backend, by in loops.items()}
     return out, loops
+
+
+class _Prepared:
+    """What the playbacks share, made on first use only (a resumed study that reads every playback
+    back loads no decoder and integrates no leader): decoders by URI, each participant's chosen
+    trials with their leaders and simulated humans, the unseen-paths dataset."""
+
+    def __init__(self, ctx: StudyContext, opts: dict, window: dict[str, str]):
+        self.ctx, self.opts, self.window = ctx, opts, window
+        self._decoders: dict = {}
+        self._loops = None
+        self._unseen = None
+
+    def decoder(self, uri: str):
+        if uri not in self._decoders:
+            self._decoders[uri] = load_decoder(uri)
+        return self._decoders[uri]
+
+    def loops(self) -> tuple[dict, dict]:
+        """({participant: chosen trials}, {participant: (leader tracks, humans)}) of the window decoders."""
+        if self._loops is None:
+            ctx, people = self.ctx, self.ctx.participants
+            chosen = {p: chosen_trials(self.decoder(self.window[p]), ctx.dataset_dir, ctx.frame(p), p,
+                                       self.opts["trials"]) for p in people}
+            worlds = [({"paths": ctx.truth(p), "leader": ctx.truth(p), "grip": ctx.truth(p)}, chosen[p]) for p in people]
+            base = setup_from(to_primitive(compose("playback", ["model_uri=study", "data.participant=study",
+                                                                f"seed={int(ctx.cfg.seed)}", *self.opts["playback"]])),
+                              ctx.rate_hz, ctx.manifest.provenance)
+            self._loops = chosen, dict(zip(people, session.prepare(worlds, base)))
+        return self._loops
+
+    def unseen(self) -> dict:
+        if self._unseen is None:
+            directory, manifest = q3_loop.unseen_dataset(self.ctx, self.opts["unseen_paths"],
+                                                         int(self.opts["unseen_blocks"]))
+            self._unseen = {"dataset_dir": directory, "manifest": manifest}
+        return self._unseen
 
 
 def _medians(summaries: list[dict], keys) -> dict:
@@ -111,47 +152,49 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
 
     torch.set_num_threads(1)
     opts = options(ctx)
-    decoders, loops = _decoders(ctx, q0_rows, opts)
+    uris, loops = _decoders(ctx, q0_rows, opts)
     people = ctx.participants
     results: dict = {"options": opts, "participants": {}, "published": PUBLISHED}
     figures, collected = [], {}
-    prepared, unseen = {}, None
-    if opts["closed_loop"]:  # every participant's leaders and simulated humans in one integration
-        window = decoders["window"][opts["backends"][0]]
-        chosen = {p: chosen_trials(window[p], ctx.dataset_dir, ctx.frame(p), p, opts["trials"]) for p in people}
-        worlds = [({"paths": ctx.truth(p), "leader": ctx.truth(p), "grip": ctx.truth(p)}, chosen[p]) for p in people]
-        base = setup_from(to_primitive(compose("playback", ["model_uri=study", "data.participant=study",
-                                                            f"seed={int(ctx.cfg.seed)}", *opts["playback"]])),
-                          ctx.rate_hz, ctx.manifest.provenance)
-        prepared = dict(zip(people, session.prepare(worlds, base)))
-        directory, manifest = q3_loop.unseen_dataset(ctx, opts["unseen_paths"], int(opts["unseen_blocks"]))
-        if directory is None:
-            results["unseen_paths"] = {"skipped": manifest}
-        else:
-            unseen = {"dataset_dir": directory, "manifest": manifest}
-            results["unseen_paths"] = {"dataset_dir": str(directory), "paths": opts["unseen_paths"]}
-    tasks, keys = [], []
-    for variant, by_backend in decoders.items():
+    skipped = q3_loop.unseen_skipped(ctx, opts["unseen_paths"]) if opts["closed_loop"] else "no closed loop"
+    results["unseen_paths"] = ({"skipped": skipped} if skipped else
+                               {"dataset_dir": str(q3_loop.unseen_dir(ctx)), "paths": opts["unseen_paths"]})
+    shared = _Prepared(ctx, opts, uris["window"][opts["backends"][0]])
+    specs, parts = [], []
+    for variant, by_backend in uris.items():
         for backend, by_person in by_backend.items():
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
                                                     f"seed={int(ctx.cfg.seed)}", *opts["playback"]]))
-            setup = setup_from(cfg, ctx.rate_hz, ctx.manifest.provenance)
             for i, p in enumerate(people):
                 partners = [people[(i + j) % len(people)] for j in range(1, 1 + int(opts["partners"]))
                             if people[(i + j) % len(people)] != p]
-                common = dict(dataset_dir=ctx.dataset_dir, manifest=ctx.manifest, frame=ctx.frame(p), participant=p,
-                              trials=opts["trials"], setup=setup, n_figures=int(opts["figures"]), summary_figure=False)
-                closed = None
-                if opts["closed_loop"]:
-                    closed = dict(others={q: by_person[q] for q in partners}, new_leaders=partners,
-                                  admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p], unseen=unseen)
-                tasks.append((f"q3_{variant}_{backend}_", by_person[p], common, closed))
-                keys.append((variant, backend, p))
+                specs.append((variant, backend, p, partners, cfg))
+                # what decides this playback: the decoders (their runs are keyed), the options, the config
+                parts.append({"analysis": "q3_play", "variant": variant, "backend": backend, "participant": p,
+                              "decoder": by_person[p], "others": {q: by_person[q] for q in partners},
+                              "seed": int(ctx.cfg.seed), "playback": cfg, "unseen": not skipped,
+                              "options": {k: opts[k] for k in ("trials", "closed_loop", "figures", "playback",
+                                                               "unseen_paths", "unseen_blocks")}})
+
+    def task(n: int) -> tuple:
+        variant, backend, p, partners, cfg = specs[n]
+        by_person = uris[variant][backend]
+        setup = setup_from(cfg, ctx.rate_hz, ctx.manifest.provenance)
+        common = dict(dataset_dir=ctx.dataset_dir, manifest=ctx.manifest, frame=ctx.frame(p), participant=p,
+                      trials=opts["trials"], setup=setup, n_figures=int(opts["figures"]), summary_figure=False)
+        closed = None
+        if opts["closed_loop"]:
+            chosen, prepared = shared.loops()
+            closed = dict(others={q: shared.decoder(by_person[q]) for q in partners}, new_leaders=partners,
+                          admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p],
+                          unseen=None if skipped else shared.unseen())
+        return f"q3_{variant}_{backend}_", shared.decoder(by_person[p]), common, closed
+
     # each (variant, backend, participant) on a worker: the playbacks are independent; the physics
     # engine's take about twice the kinematic robot's (its 2 ms steps), so they start first
-    costs = [2.0 if backend == "mujoco" else 1.0 for _, backend, _ in keys]
-    for (variant, backend, p), (entry, pngs) in zip(keys, ctx.map(play, tasks, costs)):
-        figures += [ctx.figure_png(png, name) for name, png in pngs.items()]
+    costs = [2.0 if backend == "mujoco" else 1.0 for _, backend, *_ in specs]
+    for (variant, backend, p, *_), (entry, pngs) in zip(specs, ctx.map_keyed("q3", play, task, parts, costs)):
+        figures += [ctx.figure_png(base64.b64decode(png), name) for name, png in pngs.items()]
         results["participants"].setdefault(p, {}).setdefault(variant, {})[backend] = entry
         collected.setdefault((variant, backend), []).append(entry)
         ctx.log(f"[q3] {variant} decoder of {p} on {backend}: open loop"
@@ -203,7 +246,7 @@ def _closed_medians(entries: list[dict]) -> dict:
 
 def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
     """One participant's decoder on one backend, open loop and (``closed``) closed loop: (its
-    results entry, {figure name: PNG}). ``task`` = (figure prefix, decoder, play_participant's
+    results entry, {figure name: PNG in base64}: JSON, as the study keeps it). ``task`` = (figure prefix, decoder, play_participant's
     common arguments, closed-loop arguments or None)."""
     import torch
 
@@ -235,7 +278,7 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
                                          **{**common, **unseen, "frame": frame, "trials": "all", "n_figures": 0})
             entry.update(unseen={**walked["summary"], "trials_played": walked["trials_played"]},
                          unseen_trials=walked["trials"])
-    return entry, pngs
+    return entry, {name: base64.b64encode(png).decode("ascii") for name, png in pngs.items()}
 
 
 def _verdict_open(o: dict) -> str:

@@ -204,6 +204,19 @@ def round_answer(backend: str, rounds: list[dict], refs: dict[str, dict]) -> str
             "not see what the loop measures.")
 
 
+def unseen_skipped(ctx: StudyContext, paths) -> str | None:
+    """Why the unseen paths cannot be walked here, or None."""
+    if not paths:
+        return "not asked (study.q3.unseen_paths is empty)"
+    if ctx.manifest.provenance.get("source") != "simulator":
+        return "the dataset is a recording: nobody can walk other paths in it again"
+    return None
+
+
+def unseen_dir(ctx: StudyContext):
+    return ctx.out / "unseen_paths"
+
+
 def unseen_dataset(ctx: StudyContext, paths, blocks: int):
     """(directory, manifest) of the cohort's participants walking ``paths`` (a mapping name → segments),
     simulated with the dataset's seed, rate and sensor into ``OUT/unseen_paths``; or (None, why not)."""
@@ -211,12 +224,10 @@ def unseen_dataset(ctx: StudyContext, paths, blocks: int):
     from hhi_ml.sim.cohort import simulate_clean, simulate_cohort
     from hhi_ml.sim.sensor import WrenchSensor
 
+    why = unseen_skipped(ctx, paths)
+    if why:
+        return None, why
     prov = ctx.manifest.provenance
-    if not paths:
-        return None, "not asked (study.q3.unseen_paths is empty)"
-    if prov.get("source") != "simulator":
-        return None, "the dataset is a recording: nobody can walk other paths in it again"
-    target = ctx.out / "unseen_paths"
     sensor = WrenchSensor(**{k: tuple(v) if isinstance(v, list) else v for k, v in prov.get("sensor", {}).items()})
     dt = float(prov.get("integration_dt_s", 0.002))
     try:
@@ -227,5 +238,6 @@ def unseen_dataset(ctx: StudyContext, paths, blocks: int):
                                            paths=paths)
     except (KeyError, ValueError) as exc:
         raise HhiError(f"study.q3.unseen_paths: {exc}") from None
+    target = unseen_dir(ctx)
     write_dataset(target, manifest, frames, overwrite=True)  # the seed recreates it: nothing is lost
     return target, read_manifest(target)

@@ -1,4 +1,6 @@
-"""What ``make bench ARGS=study`` and ``ARGS=thesis_full`` measure about batching (hhi_ml.bench prints it).
+"""What ``make bench ARGS=study`` and ``ARGS=thesis_full`` measure about batching (bench/study.py and
+bench/thesis_full.py print it). It runs whole studies and study grids, so it sits at the top with the
+benchmarks, not in batched/ (which the study is built on).
 
 Each figure is taken beside its unbatched counterpart in the same run: a study profile run twice
 on fresh stores (``study.batched=true`` and ``false``), its decoders matched by job key to

@@ -1,4 +1,4 @@
-"""The study's reported figures (thesis chapter 4; shared/reference/thesis-numbers.md).
+"""The study's published reference numbers (thesis chapter 4 and appendix A; shared/reference/thesis-numbers.md).
 
 Protocol behind them: random 80/20 split of 100 Hz samples, test set standardised with its own
 statistics, 3×100 sigmoid MLP, RMSprop 1e-3, 3200 epochs; participants 3 and 6 only.

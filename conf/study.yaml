@@ -40,7 +40,8 @@ out: ${paths.experiments_dir}/${study.name}     # experiments/<study>/report.md,
 hydra:
   job:
     name: study
-  # The study's question selectors (experiment=q0|…|all|thesis) live with the study, so only this
-  # verb finds them: `hhi-ml train experiment=q2` is an unknown experiment, not a silent no-op.
+  # The study's question selectors (experiment=q0|…|all|thesis) are in conf/study/experiment/, a
+  # folder only this verb searches: `hhi-ml train experiment=q2` is an unknown experiment, not a
+  # silent no-op. ${conf_dir:} is the tree in use (the checkout's conf/, or the wheel's copy).
   searchpath:
-    - pkg://hhi_ml.study.conf
+    - file://${conf_dir:}/study
