@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml requirements.lock
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	# torch first and pinned, so nothing can pull a CUDA build
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -r requirements.lock
+	# the lock pins the whole tree (pip freeze): nothing to resolve; pip check proves it complete
+	$(BIN)/pip install -q --no-deps -r requirements.lock
 	$(BIN)/pip install -q --no-deps -e .
+	$(BIN)/pip check
 	@touch $@
 
 install: $(STAMP) ## create .venv and install the pinned dependencies

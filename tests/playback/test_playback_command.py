@@ -97,37 +97,3 @@ def test_user_errors_name_the_key(store, tmp_path, cli):
     proc = cli(["playback", f"model={run_id}", f"dataset.dir={dataset}", "data.participant=P07", *tracking,
                 f"out={tmp_path}/y"], root)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "P07" in proc.stderr
-
-
-def test_q3_answers_from_its_own_numbers(labelled_dataset, tmp_path):
-    from hhi_ml.study import q3
-    from hhi_ml.study.context import StudyContext
-
-    cfg = compose("study", [f"dataset.dir={labelled_dataset}", f"tracking.uri=sqlite:///{tmp_path}/mlflow.db",
-                            f"tracking.artifacts={tmp_path}/artifacts", f"out={tmp_path}/out", "model=ridge",
-                            "study.n_jobs=1", f"paths.root_dir={tmp_path}", "++study.q3.trials=1",
-                            "++study.q3.backends=[kinematic]", "++study.q3.figures=1",
-                            "++study.q3.partners=0", "study.q3.loop_rounds=1"])  # the other cases: tested above
-    ctx = StudyContext(cfg)
-    try:
-        section = q3.run(ctx)
-    finally:
-        ctx.close()
-    overall = section.results["overall"]["window/kinematic"]
-    assert overall["human"]["completed_fraction"] == 1.0 and overall["human"]["trials"] == 2
-    assert set(overall) >= {"open_loop", "labels", "decoder", "admittance"}
-    assert set(section.results["participants"]) == {"P01", "P02"}
-    md = section.markdown
-    assert md.startswith("## Q3") and "**Answer (playback, window/kinematic).**" in md
-    assert "**Answer (in the loop, window/kinematic).**" in md and "224 ± 194 ms" in md
-    done = overall["decoder"]["completed"]
-    assert f"({done} of 2 trials)" in md  # the sentence is written from this run's numbers
-    assert all(f.stat().st_size > 1000 for f in section.figures) and len(section.figures) >= 3
-    # beside it, each participant's decoder trained in the loop (round 0 is behaviour cloning), on paths unseen too
-    looped = section.results["overall"]["loop/kinematic"]
-    assert looped["decoder"]["trials"] == 2 and looped["unseen paths"]["trials"] == 4  # 2 participants × 2 paths
-    assert looped["unseen paths: human"]["completed_fraction"] == 1.0
-    rounds = section.results["loop_training"]["kinematic"]["rounds"]
-    assert [r["round"] for r in rounds] == [0, 1] and all(r["trials"] >= 2 for r in rounds)
-    assert f"round 1: {rounds[1]['completed']} of {rounds[1]['trials']} completed" in md
-    assert any(f.name == "q3_loop_kinematic_rounds.png" for f in section.figures)

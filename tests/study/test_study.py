@@ -1,48 +1,20 @@
-"""The study end to end on a tiny cohort: report, results.json, MLflow structure, resume after a kill.
+"""The finished study end to end on a tiny cohort: report, results.json, MLflow structure, nothing trained again
+(the other end-to-end runs, a killed study's among them: test_study_runs.py).
 
 The finished study runs on a dataset and a store whose paths hold a space and a comma.
 """
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
-import mlflow
 import numpy as np
 import pytest
 
-from hhi_ml.config import compose, override
-from hhi_ml.errors import HhiError
 from hhi_ml.study.delay import pooled_r2
-
-SMALL = ["study.q2.coarse_ms=[0,100]", "study.q2.folds=2", "study.q1.adapt_seconds=[5,all]",
-         "study.q1.adapt_epochs=3", "model.max_epochs=4", "study.pairplot_points=300", "study.n_jobs=1",
-         "study.q3.loop_rounds=1"]
-
+from study_runs import _children, _study
 
 FINISHED = ["experiment=all", "study.q2.coarse_ms=[0,104]"]  # 104 ms is 10 samples at 100 Hz: realised as 100 ms
-
-
-def _study(dataset, root, out, *extra, popen=False):
-    args = [sys.executable, "-m", "hhi_ml.cli", "study", override("dataset.dir", str(dataset)),
-            override("tracking.uri", f"sqlite:///{root}/mlflow.db"), override("tracking.artifacts", f"{root}/artifacts"),
-            override("out", str(out)), *SMALL, *extra]
-    env = {**os.environ, "HHI_ML_ROOT": str(root)}
-    if popen:
-        return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-                                start_new_session=True)
-    return subprocess.run(args, capture_output=True, text=True, env=env)
-
-
-def _children(root, study="quick-mlp-trial"):
-    client = mlflow.MlflowClient(f"sqlite:///{root}/mlflow.db")
-    exp = client.get_experiment_by_name("hhi-ml")
-    return client, client.search_runs([exp.experiment_id], f"tags.study = '{study}'", max_results=5000)
 
 
 @pytest.fixture(scope="module")
@@ -93,6 +65,32 @@ def test_report_and_results_answer_every_question(finished_study, blocks_dataset
 
 def _per_trial(run):
     return json.loads((Path(unquote(urlparse(run.info.artifact_uri).path)) / "per_trial.json").read_text())["trials"]
+
+
+def test_q3_answers_from_its_own_numbers(finished_study):
+    """Q3 of the finished study: the behaviour-cloned and the loop-trained decoders beside both references,
+    behind the own leader, a new leader and on unseen paths, and the rounds; every sentence from its numbers."""
+    root, _ = finished_study
+    results = json.loads((root / "out" / "results.json").read_text())["q3"]
+    md = (root / "out" / "report.md").read_text()
+    overall = results["overall"]["window/kinematic"]
+    assert overall["human"]["completed_fraction"] == 1.0 and overall["human"]["trials"] == 2
+    assert set(overall) >= {"open_loop", "labels", "decoder", "admittance", "new leader", "new leader: human"}
+    assert set(results["participants"]) == {"P01", "P02"}
+    assert "**Answer (playback, window/kinematic).**" in md
+    assert "**Answer (in the loop, window/kinematic).**" in md and "224 ± 194 ms" in md
+    done = overall["decoder"]["completed"]
+    assert f"({done} of 2 trials)" in md  # the sentence is written from this run's numbers
+    figures = {f.name: f.stat().st_size for f in (root / "out" / "figures").glob("q3_*.png")}
+    assert len(figures) >= 3 and min(figures.values()) > 1000
+    # beside it, each participant's decoder trained in the loop (round 0 is behaviour cloning), on paths unseen too
+    looped = results["overall"]["loop/kinematic"]
+    assert looped["decoder"]["trials"] == 2 and looped["unseen paths"]["trials"] == 4  # 2 participants × 2 paths
+    assert looped["unseen paths: human"]["completed_fraction"] == 1.0
+    rounds = results["loop_training"]["kinematic"]["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and all(r["trials"] >= 2 for r in rounds)
+    assert f"round 1: {rounds[1]['completed']} of {rounds[1]['trials']} completed" in md
+    assert "q3_loop_kinematic_rounds.png" in figures
 
 
 def test_q2s_curve_and_best_shift_are_those_of_its_runs_per_trial_scores(finished_study):
@@ -195,109 +193,3 @@ def test_a_finished_study_trains_nothing_again(finished_study, blocks_dataset):
     second = json.loads((root / "out" / "results.json").read_text())
     assert second["q2"] == first["q2"] and second["q0"] == first["q0"]  # per-trial scores read back, same intervals
     assert second["q3"] == first["q3"]
-
-
-@pytest.mark.parametrize("grid, named", [
-    ("study.q2.coarse_ms=[0,10,12]", "study.q2.coarse_ms: 10 and 12 ms realise as the same 1 sample .10 ms."),
-    ("study.q2.fine_step_ms=5", "study.q2.fine_step_ms=5: 5 and 10 ms realise as the same 1 sample .10 ms.; "
-                                "15 and 20 ms realise as the same 2 samples .20 ms.")])
-def test_a_grid_whose_points_share_a_sample_is_refused_before_training(labelled_dataset, tmp_path, grid, named):
-    from hhi_ml.commands import study
-
-    cfg = compose("study", [override("dataset.dir", str(labelled_dataset)), override("paths.root_dir", str(tmp_path)),
-                            override("tracking.uri", f"sqlite:///{tmp_path}/mlflow.db"), "experiment=all", grid])
-    with pytest.raises(HhiError, match=named):
-        study.run(cfg)
-    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "experiments").exists()  # nothing touched
-
-
-def test_a_killed_study_resumes_without_retraining_or_duplicates(labelled_dataset, tmp_path):
-    proc = _study(labelled_dataset, tmp_path, tmp_path / "out", "experiment=q2", popen=True)
-    seen, deadline = [], time.time() + 240
-    for line in proc.stdout:
-        seen.append(line)
-        if "[q2] 3/" in line or time.time() > deadline:
-            break
-    os.killpg(proc.pid, signal.SIGKILL)  # mid-grid, as a crash or a pulled plug would
-    proc.wait()
-    assert any("[q2] 3/" in line for line in seen), "".join(seen)
-    _, runs = _children(tmp_path)
-    done_before = sum(r.info.status == "FINISHED" and r.data.tags.get("role") == "child" for r in runs)
-    assert done_before >= 3
-    resumed = _study(labelled_dataset, tmp_path, tmp_path / "out", "experiment=q2")
-    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
-    assert f"{done_before} already done" in resumed.stdout
-    _, runs = _children(tmp_path)
-    children = [r for r in runs if r.data.tags.get("role") == "child"]
-    keys = [c.data.tags["job_key"] for c in children]
-    assert len(keys) == len(set(keys)) == 8  # 2 participants × 2 delays × 2 folds, each once
-    assert all(c.info.status == "FINISHED" for c in children)
-
-
-def test_a_study_of_other_outputs_answers_for_those(labelled_dataset, tmp_path):
-    """data.outputs=[v]: every question reports v only (the study's own reference figures aside);
-    a one-block cohort gets no block split in Q0, said so; a mean decoder is not fine-tuned."""
-    import shutil
-
-    from hhi_ml.commands import study
-
-    spaced = tmp_path / "one block, v" / "ds"
-    shutil.copytree(labelled_dataset, spaced)
-    cfg = compose("study", [override("dataset.dir", str(spaced)), override("paths.root_dir", str(tmp_path)),
-                            override("tracking.uri", f"sqlite:///{tmp_path}/store, 2/mlflow.db"), "model=mean",
-                            "data.outputs=[v]", "experiment=all", *[o for o in SMALL if not o.startswith("model.")]])
-    path = study.run(cfg)
-    report, results = path.read_text(), json.loads((path.parent / "results.json").read_text())
-    assert set(results["q2"]["P01"]["by_output"]) == {"v"}
-    assert set(results["q1"]["matrices"]) == {"r2_v", "mse_v"}
-    assert {k for k in results["q0_1"] if k.startswith("r2_")} == {"r2_v"}
-    assert "pearson_v" in results["q0"]["P01"] and "pearson_omega" not in results["q0"]["P01"]
-    assert set(results["q0"]["P01"]["by_split"]) == {"trial"}
-    assert "block split for P01, P02: fewer than 3 blocks" in report
-    assert "Adaptation: not run (`mean`" in report
-    assert sorted(p.name for p in (path.parent / "figures").glob("q2_*")) == ["q2_dead_time.png", "q2_r2_vs_shift_v.png"]
-    assert path.parent.name == "quick-mean-trial"
-
-
-def _whose(item: int) -> tuple[int, int]:
-    import os
-
-    return item * item, os.getpid()
-
-
-def test_the_analyses_between_grids_run_on_the_workers_in_order():
-    """``StudyContext.map``: results in the items' order, computed in the worker processes when the
-    study has more than one (one worker: here, in this process)."""
-    import os
-    from types import SimpleNamespace
-
-    from hhi_ml.study.context import StudyContext
-
-    items = list(range(8))
-    two = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=2)), _whose, items)
-    assert [r for r, _ in two] == [i * i for i in items]
-    assert os.getpid() not in {pid for _, pid in two}
-    one = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=1)), _whose, items)
-    assert [r for r, _ in one] == [i * i for i in items] and {pid for _, pid in one} == {os.getpid()}
-
-
-def _timed(item: float) -> tuple[float, float, float]:
-    import time
-
-    start = time.monotonic()
-    time.sleep(item)
-    return item, start, time.monotonic()
-
-
-def test_the_costliest_analysis_starts_first():
-    """``costs``: the costly item, last in the list, starts before any cheap one has ended (in list
-    order it would wait for three of them on two workers); the results keep the items' order."""
-    from types import SimpleNamespace
-
-    from hhi_ml.study.context import StudyContext
-
-    items = [0.1] * 7 + [0.3]
-    done = StudyContext.map(SimpleNamespace(study=SimpleNamespace(n_jobs=2)), _timed, items, costs=items)
-    assert [r for r, _, _ in done] == items
-    costly_start = done[-1][1]
-    assert costly_start < min(end for _, _, end in done[:-1])

@@ -80,12 +80,13 @@ def describe_decoder(decoder, uri: str | None = None) -> dict:
 def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str, mode: str, trials,
                      setup: session.Setup, references=REFERENCES, others: dict | None = None,
                      new_leaders=(), admittance: dict | None = None, n_figures: int = 4, summary_figure: bool = True,
-                     uri: str | None = None, prepared=None,
+                     uri: str | None = None, prepared=None, prepared_new_leaders: dict | None = None,
                      log=lambda message: None) -> tuple[dict[str, Any], dict]:
     """(playback.json content, {filename: figure}) of one decoder on one participant.
 
     ``prepared``: the leaders and simulated humans of this participant's chosen trials
-    (``session.prepare``), when a caller batches several participants' into one integration."""
+    (``session.prepare``), when a caller batches several participants' into one integration;
+    ``prepared_new_leaders``: {leader: the same} behind each new leader."""
     if mode not in MODES:
         raise HhiError(f"mode={mode!r}: expected one of {', '.join(MODES)}")
     if abs(decoder.sample_rate_hz - setup.rate_hz) > 1e-9:
@@ -149,7 +150,7 @@ def play_participant(decoder, *, dataset_dir, manifest, frame, participant: str,
         o = session.closed_loop({"decoder": session.decoder_follower(decoder),
                                  **({"admittance": followers["admittance"]} if "admittance" in followers else {})},
                                 session.world_of(manifest, truth, lead, truth), chosen, setup,
-                                human="human" in references)
+                                human="human" in references, prepared=(prepared_new_leaders or {}).get(leader_id))
         rows_new = o["rows"]
         trials_new = rows_new.pop("decoder")
         cases["new_leader"][leader_id] = {"trials": trials_new, "summary": {

@@ -100,18 +100,50 @@ class _Prepared:
             self._decoders[uri] = load_decoder(uri)
         return self._decoders[uri]
 
-    def loops(self) -> tuple[dict, dict]:
-        """({participant: chosen trials}, {participant: (leader tracks, humans)}) of the window decoders."""
+    def loops(self, partners: dict[str, list[str]]) -> dict:
+        """Each participant's chosen trials (the window decoder's) and, integrated at once for every
+        participant and case (the walker's cost is per step, not per trial), the leaders and simulated
+        humans behind their own leader, each new leader (``partners``) and on the unseen paths:
+        ``{"chosen": {p: trials}, "own": {p: prepared}, "new": {p: {q: prepared}}, "unseen": {p: prepared}}``.
+        Every decoder variant's playback reuses them (the human's path is what curvature r is measured on)."""
         if self._loops is None:
             ctx, people = self.ctx, self.ctx.participants
             chosen = {p: chosen_trials(self.decoder(self.window[p]), ctx.dataset_dir, ctx.frame(p), p,
                                        self.opts["trials"]) for p in people}
-            worlds = [({"paths": ctx.truth(p), "leader": ctx.truth(p), "grip": ctx.truth(p)}, chosen[p]) for p in people]
+            worlds, where = [], []
+            for p in people:
+                worlds.append((session.world_of(ctx.manifest, ctx.truth(p), ctx.truth(p), ctx.truth(p)), chosen[p]))
+                where.append(("own", p, None))
+                for q in partners[p]:
+                    worlds.append((session.world_of(ctx.manifest, ctx.truth(p), ctx.truth(q), ctx.truth(p)), chosen[p]))
+                    where.append(("new", p, q))
+            unseen = self.unseen()
+            if unseen["dataset_dir"] is not None:
+                for p in people:
+                    worlds.append((session.world_of(unseen["manifest"], *[unseen["manifest"].participants[p]["truth"]] * 3),
+                                   self.unseen_trials(p)))
+                    where.append(("unseen", p, None))
             base = setup_from(to_primitive(compose("playback", ["model_uri=study", "data.participant=study",
                                                                 f"seed={int(ctx.cfg.seed)}", *self.opts["playback"]])),
                               ctx.rate_hz, ctx.manifest.provenance)
-            self._loops = chosen, dict(zip(people, session.prepare(worlds, base)))
+            out: dict = {"chosen": chosen, "own": {}, "new": {p: {} for p in people}, "unseen": {}}
+            for (case, p, q), made in zip(where, session.prepare(worlds, base)):
+                if case == "new":
+                    out["new"][p][q] = made
+                else:
+                    out[case][p] = made
+            self._loops = out
         return self._loops
+
+    def unseen_trials(self, p: str) -> list:
+        """The trials of ``p`` on the unseen paths, as playback chooses them there (``trials=all``)."""
+        from hhi_ml.dataset.io import read_participant
+
+        unseen = self.unseen()
+        frame = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
+        decoder = self.decoder(self.window[p])
+        walks = session.unseen_trials(decoder, unseen["dataset_dir"], unseen["manifest"], p)
+        return session.select_trials(frame, "all", walks)
 
     def unseen(self) -> dict:
         if self._unseen is None:
@@ -160,7 +192,7 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
     results["unseen_paths"] = ({"skipped": skipped} if skipped else
                                {"dataset_dir": str(q3_loop.unseen_dir(ctx)), "paths": opts["unseen_paths"]})
     shared = _Prepared(ctx, opts, uris["window"][opts["backends"][0]])
-    specs, parts = [], []
+    specs, parts, partners_of = [], [], {}
     for variant, by_backend in uris.items():
         for backend, by_person in by_backend.items():
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
@@ -169,6 +201,7 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                 partners = [people[(i + j) % len(people)] for j in range(1, 1 + int(opts["partners"]))
                             if people[(i + j) % len(people)] != p]
                 specs.append((variant, backend, p, partners, cfg))
+                partners_of[p] = partners
                 # what decides this playback: the decoders (their runs are keyed), the options, the config
                 parts.append({"analysis": "q3_play", "variant": variant, "backend": backend, "participant": p,
                               "decoder": by_person[p], "others": {q: by_person[q] for q in partners},
@@ -184,10 +217,11 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
                       trials=opts["trials"], setup=setup, n_figures=int(opts["figures"]), summary_figure=False)
         closed = None
         if opts["closed_loop"]:
-            chosen, prepared = shared.loops()
+            made = shared.loops(partners_of)
             closed = dict(others={q: shared.decoder(by_person[q]) for q in partners}, new_leaders=partners,
-                          admittance=cfg["admittance"], chosen=chosen[p], prepared=prepared[p],
-                          unseen=None if skipped else shared.unseen())
+                          admittance=cfg["admittance"], chosen=made["chosen"][p], prepared=made["own"][p],
+                          prepared_new_leaders=made["new"][p], unseen=None if skipped else shared.unseen(),
+                          prepared_unseen=made["unseen"].get(p))
         return f"q3_{variant}_{backend}_", shared.decoder(by_person[p]), common, closed
 
     # each (variant, backend, participant) on a worker: the playbacks are independent; the physics
@@ -265,7 +299,8 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
                              common["trials"]) == closed["chosen"]
         out, figs = play_participant(decoder, mode="closed_loop", others=closed["others"],
                                      new_leaders=closed["new_leaders"], admittance=closed["admittance"],
-                                     prepared=closed["prepared"] if same else None, **common)
+                                     prepared=closed["prepared"] if same else None,
+                                     prepared_new_leaders=closed["prepared_new_leaders"] if same else None, **common)
         entry.update(closed_loop=out["summary"], closed_loop_trials=out["trials"], admittance=out["admittance"],
                      cross={q: c["summary"] for q, c in out["cases"]["decoders"].items()},
                      new_leader={q: c["summary"] for q, c in out["cases"]["new_leader"].items()})
@@ -275,6 +310,7 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
             p = common["participant"]
             frame = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
             walked, _ = play_participant(decoder, mode="closed_loop", admittance=closed["admittance"],
+                                         prepared=closed["prepared_unseen"],
                                          **{**common, **unseen, "frame": frame, "trials": "all", "n_figures": 0})
             entry.update(unseen={**walked["summary"], "trials_played": walked["trials_played"]},
                          unseen_trials=walked["trials"])
