@@ -252,3 +252,30 @@ def _defined_at_top(tree: ast.Module) -> set[str]:
             for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
                 names |= {n.id for n in ast.walk(target) if isinstance(n, ast.Name)}
     return names
+
+
+# Lightning costs seconds to import: only what fits a network by gradient descent may load it at import
+# time (the network's own fitting, and sweeps, which prune through a Lightning callback). Everything else —
+# a closed-form decoder's training, predict, eval, serve, playback, the study's analyses — imports it only
+# inside the function that fits a network.
+LIGHTNING = ("lightning", "pytorch_lightning", "hhi_ml.models.lightning", "hhi_ml.tuning.pruning")
+MAY_IMPORT_LIGHTNING = ("hhi_ml.models.lightning", "hhi_ml.tuning")
+
+
+def test_only_network_fitting_imports_lightning_at_import_time():
+    import ast
+    from pathlib import Path
+
+    import hhi_ml
+
+    root = Path(hhi_ml.__file__).resolve().parent
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        module = "hhi_ml." + ".".join(path.relative_to(root).with_suffix("").parts)
+        if module.startswith(MAY_IMPORT_LIGHTNING):
+            continue
+        for node in ast.parse(path.read_text()).body:  # module level only: a lazy import inside a def is fine
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
+            found += [f"{path.relative_to(root)}:{node.lineno} imports {n}" for n in names if n.startswith(LIGHTNING)]
+    assert not found, "\n".join(found)
