@@ -167,7 +167,7 @@ def serve(cfg: dict, load: Callable[[str], object], *, on_ready: Callable | None
     active.participant = active.participant or active.decoder.provenance.get("participant")
     rate = active.predictor.sample_rate_hz
     envelope = Envelope(EnvelopeConfig.from_dict(cfg["envelope"]), 1.0 / rate)
-    robot = _robot(cfg["robot"])
+    robot = DiffDriveRobot.from_config(cfg["robot"])
     shaper = shaper_from_config(robot, cfg["shaper"])
     src = shipped_source(cfg["source"])
     ranges = sensor_range(src.get("range"))
@@ -203,11 +203,6 @@ def _guard_limits(cfg: dict) -> tuple[float, float]:
     """``envelope.guard``'s z limits: of the wrench (input) and of the decoder's twist (output)."""
     guard = dict(cfg["envelope"].get("guard", {}))
     return float(guard["z_limit"]), float(guard["output_z_limit"])
-
-
-def _robot(r: dict) -> DiffDriveRobot:
-    return DiffDriveRobot(track=float(r["track"]), wheel_radius=float(r["wheel_radius"]),
-                          wheel_speed_max=float(r["wheel_speed_max"]))
 
 
 def _resampler(cfg: dict, source_hz: float, decoder_hz: float, timeout_s: float) -> Resampler:

@@ -28,7 +28,7 @@ from hhi_ml.config import conf_values
 from hhi_ml.errors import HhiError
 from hhi_ml.live import rdt
 from hhi_ml.live.arrival import ArrivalRate, measure
-from hhi_ml.live.batch import gap_of, FAULT, HEALTHY, RESTART, WARNING, Batch, channel_map, place
+from hhi_ml.live.batch import FAULT, HEALTHY, WARNING, Batch, channel_map, gap_of, place
 from hhi_ml.live.net import Clock, Receiver, format_address
 
 _STATUS = {"healthy": HEALTHY, "warning": WARNING, "fault": FAULT}

@@ -41,8 +41,7 @@ def expert_options(labelling: dict | None, fallback: dict) -> ExpertOptions:
     r = dict(labelling or fallback)
     try:
         gains = Gains(**{k: float(v) for k, v in dict(r.get("gains") or {}).items()})
-        robot = DiffDriveRobot(track=float(r["track"]), wheel_radius=float(r["wheel_radius"]),
-                               wheel_speed_max=float(r["wheel_speed_max"]))
+        robot = DiffDriveRobot.from_config(r)
         controller = str(r.get("controller", "kanayama"))
         get_controller(controller)  # an unknown law is named here, not at the first sample
         return ExpertOptions(controller, gains, float(r.get("smoothing_s", 0.15)), robot)

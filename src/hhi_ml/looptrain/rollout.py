@@ -49,6 +49,11 @@ class MixedFollower:
                  rate_hz: float):
         self.decoder, self.expert, self.track, self.mix, self.rng = decoder_follower, expert, track, mixing, rng
         self.dt = 1.0 / float(rate_hz)
+        # the command noise's constants, once (an Ornstein–Uhlenbeck step with stationary σ, every sample)
+        self._sigma = np.array([mixing.noise_v, mixing.noise_omega])
+        self._noisy = bool(self._sigma.any())
+        self._a = math.exp(-self.dt / mixing.noise_tau_s) if self._noisy else 0.0
+        self._b = math.sqrt(1.0 - self._a * self._a)
         self.reset()
 
     def reset(self) -> None:
@@ -81,11 +86,8 @@ class MixedFollower:
         return self.taken_over
 
     def _noise(self) -> np.ndarray:
-        sigma = np.array([self.mix.noise_v, self.mix.noise_omega])
-        if not sigma.any():
-            return self.noise
-        a = math.exp(-self.dt / self.mix.noise_tau_s)  # an Ornstein–Uhlenbeck step with stationary σ
-        self.noise = a * self.noise + math.sqrt(1.0 - a * a) * sigma * self.rng.standard_normal(2)
+        if self._noisy:
+            self.noise = self._a * self.noise + self._b * self._sigma * self.rng.standard_normal(2)
         return self.noise
 
 

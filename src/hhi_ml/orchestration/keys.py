@@ -69,7 +69,7 @@ def loop_code_version() -> str:
 
 # What a study's analyses between grids (Q2's dead time, Q3's playback) run: everything but the
 # readers of recordings, the verbs, serving, sweeps, retraining and the benchmarks.
-NOT_ANALYSIS_CODE = ("importers", "commands", "live", "tuning", "retrain", "bench", "bench.py", "cli.py")
+NOT_ANALYSIS_CODE = ("importers", "commands", "live", "tuning", "retrain", "bench", "cli.py")
 
 
 @functools.lru_cache(maxsize=1)

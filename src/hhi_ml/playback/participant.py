@@ -34,8 +34,7 @@ def setup_from(cfg: dict, rate_hz: float, provenance: dict) -> session.Setup:
     r, b = cfg["robot"], dict(cfg["backend"])
     name = b.pop("name")
     try:
-        robot = DiffDriveRobot(track=float(r["track"]), wheel_radius=float(r["wheel_radius"]),
-                               wheel_speed_max=float(r["wheel_speed_max"]))
+        robot = DiffDriveRobot.from_config(r)
         measures = MeasureOptions(**{k: float(v) if k != "arc_points" else int(v) for k, v in cfg["measures"].items()})
     except TypeError as exc:
         raise HhiError(f"measures: {exc}") from None
@@ -58,16 +57,8 @@ def truth_of(manifest, participant: str) -> dict:
     return truth
 
 
-def chosen_trials(decoder, dataset_dir, frame, participant: str, trials, manifest=None) -> list[tuple[int, int]]:
-    """The trials ``trials`` selects (held-out ones first) for this decoder on this participant.
-
-    With ``manifest``, a dataset other than the decoder's own of the same simulated participant
-    (other paths, more blocks) counts as held out every trial the decoder never saw
-    (``session.unseen_trials``: ``trials=test`` plays those), and one whose participant of that id
-    is another person is refused."""
-    unseen = None if manifest is None else session.unseen_trials(decoder, dataset_dir, manifest, participant)
-    if unseen is not None:
-        return session.select_trials(frame, trials, unseen)
+def chosen_trials(decoder, dataset_dir, frame, participant: str, trials) -> list[tuple[int, int]]:
+    """The trials ``trials`` selects (held-out ones first) for this decoder on this participant."""
     return session.select_trials(frame, trials, session.held_out_trials(decoder, dataset_dir, participant))
 
 

@@ -49,6 +49,12 @@ class DiffDriveRobot:
             if not _is_positive(value):
                 raise HhiError(f"robot {name} is {value!r}, expected a positive number")
 
+    @classmethod
+    def from_config(cls, r) -> "DiffDriveRobot":
+        """The robot of a ``conf/robot`` section (a mapping): its track, wheel radius and wheel-speed limit."""
+        return cls(track=float(r["track"]), wheel_radius=float(r["wheel_radius"]),
+                   wheel_speed_max=float(r["wheel_speed_max"]))
+
     @property
     def v_max(self) -> float:
         """Top straight-line speed r ω_max [m/s]."""

@@ -94,6 +94,7 @@ class _Prepared:
         self._decoders: dict = {}
         self._loops = None
         self._unseen = None
+        self._unseen_frames: dict = {}
 
     def decoder(self, uri: str):
         if uri not in self._decoders:
@@ -135,15 +136,20 @@ class _Prepared:
             self._loops = out
         return self._loops
 
-    def unseen_trials(self, p: str) -> list:
-        """The trials of ``p`` on the unseen paths, as playback chooses them there (``trials=all``)."""
+    def unseen_frame(self, p: str):
+        """``p``'s samples on the unseen paths (read once; the playbacks of every variant get them)."""
         from hhi_ml.dataset.io import read_participant
 
+        if p not in self._unseen_frames:
+            unseen = self.unseen()
+            self._unseen_frames[p] = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
+        return self._unseen_frames[p]
+
+    def unseen_trials(self, p: str) -> list:
+        """The trials of ``p`` on the unseen paths, as playback chooses them there (``trials=all``)."""
         unseen = self.unseen()
-        frame = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
-        decoder = self.decoder(self.window[p])
-        walks = session.unseen_trials(decoder, unseen["dataset_dir"], unseen["manifest"], p)
-        return session.select_trials(frame, "all", walks)
+        walks = session.unseen_trials(self.decoder(self.window[p]), unseen["dataset_dir"], unseen["manifest"], p)
+        return session.select_trials(self.unseen_frame(p), "all", walks)
 
     def unseen(self) -> dict:
         if self._unseen is None:
@@ -192,16 +198,17 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
     results["unseen_paths"] = ({"skipped": skipped} if skipped else
                                {"dataset_dir": str(q3_loop.unseen_dir(ctx)), "paths": opts["unseen_paths"]})
     shared = _Prepared(ctx, opts, uris["window"][opts["backends"][0]])
-    specs, parts, partners_of = [], [], {}
+    # the next participant(s): their decoder in the loop, and their leader guiding (the study's "new leader")
+    partners_of = {p: [q for q in (people[(i + j) % len(people)] for j in range(1, 1 + int(opts["partners"])))
+                       if q != p] for i, p in enumerate(people)}
+    specs, parts = [], []
     for variant, by_backend in uris.items():
         for backend, by_person in by_backend.items():
             cfg = to_primitive(compose("playback", ["model_uri=study", "data.participant=study", f"backend={backend}",
                                                     f"seed={int(ctx.cfg.seed)}", *opts["playback"]]))
-            for i, p in enumerate(people):
-                partners = [people[(i + j) % len(people)] for j in range(1, 1 + int(opts["partners"]))
-                            if people[(i + j) % len(people)] != p]
+            for p in people:
+                partners = partners_of[p]
                 specs.append((variant, backend, p, partners, cfg))
-                partners_of[p] = partners
                 # what decides this playback: the decoders (their runs are keyed), the options, the config
                 parts.append({"analysis": "q3_play", "variant": variant, "backend": backend, "participant": p,
                               "decoder": by_person[p], "others": {q: by_person[q] for q in partners},
@@ -220,7 +227,8 @@ def run(ctx: StudyContext, q0_rows: list[dict] | None = None) -> Section:
             made = shared.loops(partners_of)
             closed = dict(others={q: shared.decoder(by_person[q]) for q in partners}, new_leaders=partners,
                           admittance=cfg["admittance"], chosen=made["chosen"][p], prepared=made["own"][p],
-                          prepared_new_leaders=made["new"][p], unseen=None if skipped else shared.unseen(),
+                          prepared_new_leaders=made["new"][p],
+                          unseen=None if skipped else {**shared.unseen(), "frame": shared.unseen_frame(p)},
                           prepared_unseen=made["unseen"].get(p))
         return f"q3_{variant}_{backend}_", shared.decoder(by_person[p]), common, closed
 
@@ -284,7 +292,6 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
     common arguments, closed-loop arguments or None)."""
     import torch
 
-    from hhi_ml.dataset.io import read_participant
     from hhi_ml.study.context import png_bytes
 
     torch.set_num_threads(1)
@@ -307,11 +314,9 @@ def play(task: tuple) -> tuple[dict, dict[str, bytes]]:
         pngs.update({f"{prefix}{name}": png_bytes(f) for name, f in figs.items()})
         unseen = closed.get("unseen")
         if unseen is not None:  # every walk there is one the decoder never trained on
-            p = common["participant"]
-            frame = read_participant(unseen["dataset_dir"], p, manifest=unseen["manifest"])
             walked, _ = play_participant(decoder, mode="closed_loop", admittance=closed["admittance"],
                                          prepared=closed["prepared_unseen"],
-                                         **{**common, **unseen, "frame": frame, "trials": "all", "n_figures": 0})
+                                         **{**common, **unseen, "trials": "all", "n_figures": 0})
             entry.update(unseen={**walked["summary"], "trials_played": walked["trials_played"]},
                          unseen_trials=walked["trials"])
     return entry, {name: base64.b64encode(png).decode("ascii") for name, png in pngs.items()}

@@ -94,14 +94,14 @@ def _train_one(task) -> dict:
     return {**result, "key": tags["loop_key"]}
 
 
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:.0f} %"
+
+
 def _last(result: dict) -> str:
     first, last = result["rounds"][0], result["rounds"][-1]
-
-    def pct(x):
-        return "n/a" if x is None else f"{100 * x:.0f} %"
-
-    return (f"held-out trials completed {pct(first.get('completed_fraction'))} (round 0) → "
-            f"{pct(last.get('completed_fraction'))} (round {last['round']}), in {result['seconds']:.0f} s")
+    return (f"held-out trials completed {_pct(first.get('completed_fraction'))} (round 0) → "
+            f"{_pct(last.get('completed_fraction'))} (round {last['round']}), in {result['seconds']:.0f} s")
 
 
 def per_round(results: dict[str, dict]) -> list[dict]:
@@ -176,9 +176,6 @@ def _nan(value):
 
 def round_answer(backend: str, rounds: list[dict], refs: dict[str, dict]) -> str:
     """The round-by-round answer, written from this study's numbers."""
-    def pct(x):
-        return "n/a" if x is None else f"{100 * x:.0f} %"
-
     def num(x, digits=1):
         return "n/a" if x is None else f"{x:.{digits}f}"
 
@@ -188,7 +185,7 @@ def round_answer(backend: str, rounds: list[dict], refs: dict[str, dict]) -> str
     first, last = rounds[0], rounds[-1]
     moved = []
     if None not in (first["completed_fraction"], last["completed_fraction"]):
-        moved.append(f"completion went from {pct(first['completed_fraction'])} to {pct(last['completed_fraction'])}")
+        moved.append(f"completion went from {_pct(first['completed_fraction'])} to {_pct(last['completed_fraction'])}")
     if None not in (first["rms_force_n"], last["rms_force_n"]):
         moved.append(f"the handle force from {num(first['rms_force_n'])} to {num(last['rms_force_n'])} N "
                      f"(the simulated human {num(refs['human'].get('rms_force_n'))} N, the admittance "
