@@ -67,7 +67,10 @@ def tracking(tmp_path):
 SLOW_FIRST = ("study/test_study.py", "models/test_training.py", "orchestration/test_submitit.py",
               "servers/test_servers.py", "orchestration/test_multirun.py",
               "ui/test_mlflow_ui.py", "playback/test_playback_command.py", "live/test_sources.py",
-              "retrain/test_retrain_cli.py", "retrain/test_retrain.py")
+              "retrain/test_retrain_cli.py", "retrain/test_retrain.py", "study/test_study_runs.py", "test_package.py",
+              "tuning/test_winners.py", "study/test_delay.py", "live/test_failsafe_loop.py", "study/test_q3_loop.py",
+              "batched/test_equivalence.py", "study/test_q2_dead_time.py", "tracking/test_portable.py",
+              "looptrain/test_loop_train_command.py", "live/test_serve.py")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -14,7 +14,8 @@ import hhi_ml.bench as bench
 from hhi_ml.orchestration.keys import source_hash
 
 # the names `make bench ARGS=…` has always taken, in the order a bare `make bench` runs them
-NAMES = ("cohort", "dead_time", "decoders", "thesis_full", "study", "playback", "loop_train", "loop_targets", "serve")
+NAMES = ("cohort", "dead_time", "decoders", "thesis_full", "study", "playback", "loop_train", "loop_targets", "serve",
+         "dead_time_coverage")
 
 
 def test_every_benchmark_is_a_module_of_its_own_and_listed():

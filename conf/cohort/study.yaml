@@ -15,3 +15,12 @@ follower_tracking: true
 # Every path starts at the origin heading +X and must be at least 6.5 m long (docs/simulator.md).
 # The participants depend on the seed alone: the same seed with other paths gives the same people.
 paths: null
+# The follower's law (src/hhi_ml/sim/followers.py, docs/simulator.md "Follower families"):
+#   first_order    today's: delayed dead-band/saturation, then first-order speed and turn responses
+#   second_order   second-order speed and turn responses with 5–30 % overshoot
+#   gait_yaw       the trunk yaws ±3–7° with the stride and carries the hand (and follower_heading)
+#   varying_delay  the dead time wanders ±20–30 % within a trial (truth.delay_ms: its mean)
+#   directional    the forward gain falls for oblique pulls; left and right lateral gains differ
+# Every family's true parameters are in dataset.json (truth.follower_model, truth.follower).
+follower:
+  model: first_order

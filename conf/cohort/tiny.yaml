@@ -3,3 +3,5 @@ defaults:
   - study
 participants: 2
 blocks: 2
+follower:
+  model: first_order   # the families: conf/cohort/study.yaml

@@ -14,6 +14,8 @@ q2:
   folds: 2                 # 3 seeds × 2 held-out-trial folds = 6 repetitions per coarse point
   fine_step_ms: 10
   fine_seeds: [0]
+  dead_time:
+    alt_n_boot: 200        # the other estimator's interval too
 q3:                        # the held-out trials of every participant on both robots (all trials: ~10 min more)
   trials: test
   backends: [kinematic, mujoco]

@@ -103,7 +103,7 @@ def test_same_seed_same_participants_whatever_the_paths(monkeypatch):
     from hhi_ml.sim import cohort
 
     # the participants are drawn before any trial: the integration does not enter into it
-    monkeypatch.setattr(cohort, "simulate_trials", lambda specs, params, dt: [{} for _ in specs])
+    monkeypatch.setattr(cohort, "simulate_trials", lambda specs, params, dt, **_: [{} for _ in specs])
     paths = {"u_turn": [["line", 3.0], ["arc", 1.0, 180], ["line", 3.5]], "hook": HOOK_SEGMENTS}
     default = cohort.simulate_clean(participants=3, blocks=2, seed=5)
     other = cohort.simulate_clean(participants=3, blocks=2, seed=5, paths=paths)

@@ -5,13 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from scipy.signal import butter, lfilter
+from scipy.signal import butter, cont2discrete, lfilter, lfilter_zi
 
 from hhi_ml.errors import HhiError
 from hhi_ml.sim.cohort import simulate_cohort
 from hhi_ml.study import dead_time as D
 
 RATE = 100.0
+# fit_dead_time on _first_order_trials(90.0, trials=8, seed=3), n_boot=20, at the base commit af5c54d
+BASE_DEAD_TIME_MS = 85.09288877899614
+BASE_INTERVAL_MS = [84.9264287042523, 85.36339964089207]
 
 
 def test_the_lag_is_exact_for_a_ramp():
@@ -40,9 +43,17 @@ def test_the_gait_model_finds_the_step_frequency_and_explains_the_surge():
         assert 1 - np.var(s - fit) / np.var(s) > 0.98
 
 
+def _first_order_lag(x: np.ndarray, T: float) -> np.ndarray:
+    """1/(Ts + 1) by scipy (its first-order-hold discretisation, from rest at x[0]): the data are not
+    made with the estimator's own functions."""
+    b, a, _ = cont2discrete(([1.0], [T, 1.0]), 1 / RATE, method="foh")
+    b = np.ravel(b)
+    return lfilter(b, a, x, zi=lfilter_zi(b, a) * x[0])[0]
+
+
 def _first_order_trials(tau_ms: float, T: tuple[float, float] = (0.3, 0.15), trials: int = 10, seed: int = 0):
-    """Open loop: the follower's speed and turn rate a first-order response, τ after a broadband
-    wrench (the forward force through a dead band), plus noise; the trunk's pose integrates them."""
+    """Open loop: the follower's speed and turn rate a first-order response (scipy's), τ after a
+    broadband wrench (the forward force through a dead band), plus noise; the trunk's pose integrates them."""
     rng = np.random.default_rng(seed)
     b, a = butter(2, 4.0 / (RATE / 2))
     d, n = int(round(tau_ms * RATE / 1000)), 1200
@@ -52,8 +63,8 @@ def _first_order_trials(tau_ms: float, T: tuple[float, float] = (0.3, 0.15), tri
         w[:, 2] += 8.0
         early, w = w[:n], w[d:]  # the wrench τ before each sample
         drive_u = 0.12 * np.sign(early[:, 2]) * np.maximum(np.abs(early[:, 2]) - 1.0, 0)
-        u = D._lag(drive_u[:, None], T[0], RATE)[:, 0] + 0.01 * rng.standard_normal(n)
-        r = D._lag((0.08 * early[:, 0] + 0.6 * early[:, 4])[:, None], T[1], RATE)[:, 0]
+        u = _first_order_lag(drive_u, T[0]) + 0.01 * rng.standard_normal(n)
+        r = _first_order_lag(0.08 * early[:, 0] + 0.6 * early[:, 4], T[1])
         psi = np.cumsum(r) / RATE
         x, y = np.cumsum(u * np.cos(psi)) / RATE, np.cumsum(u * np.sin(psi)) / RATE
         frames.append(pd.DataFrame({"participant": "P01", "block": 1 + k // 4, "trial": 1 + k % 4,
@@ -140,3 +151,38 @@ def test_bad_inputs_are_one_line_errors(closed_loop):
     broken.loc[100, "Fz"] = np.nan
     with pytest.raises(HhiError, match="NaN/inf"):
         D.participant_dead_time(broken, RATE)
+
+
+def test_without_units_the_bootstrap_is_the_one_it_always_was():
+    """units=None draws trials exactly as before units existed: the figures of the base commit
+    (af5c54d) to rounding, and the result now names its unit."""
+    est = D.participant_dead_time(_first_order_trials(90.0, trials=8, seed=3), RATE, n_boot=20)
+    assert est["unit"] == "trial" and est["n_units"] == 8
+    assert est["dead_time_ms"] == pytest.approx(BASE_DEAD_TIME_MS, abs=1e-9)
+    assert est["interval"] == pytest.approx(BASE_INTERVAL_MS, abs=1e-9)
+
+
+def test_block_units_draw_a_block_s_trials_together(monkeypatch):
+    """Every draw weights a block's trials alike (the block's count), the data's row all ones."""
+    seen = []
+    real = D._output_costs
+
+    def spy(out, Ts, weights):
+        seen.append(np.array(weights))
+        return real(out, Ts, weights)
+
+    monkeypatch.setattr(D, "_output_costs", spy)
+    frame = _first_order_trials(90.0, trials=12)  # blocks 1, 2, 3 of four trials each
+    units = [int(b) for (b, _), _ in frame.groupby(["block", "trial"], sort=False)]
+    est = D.participant_dead_time(frame, RATE, n_boot=30, units=units)
+    assert est["unit"] == "block" and est["n_units"] == 3 and est["n_trials"] == 12
+    draws = [w for w in seen if len(w) > 1]
+    assert draws and all(len(w) == 31 for w in draws)
+    w = draws[-1]
+    np.testing.assert_array_equal(w[0], 1.0)
+    blocks = w[1:].reshape(30, 3, 4)
+    assert (blocks == blocks[:, :, :1]).all()  # a block's four trials together
+    np.testing.assert_array_equal(blocks[:, :, 0].sum(axis=1), 3)  # three blocks drawn per draw
+    assert (blocks[:, :, 0] != 1).any()  # and they are resampled, not the data again
+    with pytest.raises(HhiError, match="dead time: 2 unit labels for 12 trials; expected one per trial"):
+        D.participant_dead_time(frame, RATE, n_boot=0, units=[1, 2])

@@ -34,6 +34,26 @@ def test_agreement_with_the_truth():
     assert Q.agreement([50.0, 80.0, 120.0], [0.0, 0.0, 0.0])["spearman"] is None  # constant: undefined
 
 
+def test_an_imported_participant_is_resampled_by_blocks_a_simulated_one_by_trials():
+    """One alignment lag per block moves all of a block's trials together on imported data."""
+    import pandas as pd
+
+    frame = pd.DataFrame({"block": [1, 1, 1, 2, 2, 3], "trial": [1, 1, 2, 1, 2, 4]})
+    imported = {"provenance": {"format": "motive_daq"}, "blocks": 3}
+    assert Q.resampling_units(frame, imported) == [1, 1, 2, 2, 3]  # per trial, in the frame's order
+    assert Q.resampling_units(frame, {"truth": {"delay_ms": 80.0}}) is None  # simulated: trials
+    assert Q.resampling_units(frame, imported, "trial") is None
+    assert Q.resampling_units(frame, {"truth": {}}, "block") == [1, 1, 2, 2, 3]
+    with pytest.raises(Exception, match=r"study.q2.dead_time.resample=blocks: expected auto, block, trial"):
+        Q.resampling_units(frame, imported, "blocks")
+
+
+def test_coverage_counts_the_intervals_that_hold_the_truth():
+    c = Q.coverage([50.0, 80.0, 120.0, None], [[45.0, 60.0], [81.0, 90.0], [100.0, 120.0], [0.0, 1.0]])
+    assert c == {"covered": 2, "n": 3, "median_width_ms": 15.0}
+    assert Q.coverage([None], [[1.0, 2.0]])["n"] == 0
+
+
 def spearman(a, b) -> float:
     """Rank correlation, written out (no ties in these data): Pearson's r of the ranks."""
     ranks = [np.argsort(np.argsort(x)).astype(float) for x in (a, b)]
@@ -111,7 +131,20 @@ def test_the_report_shows_the_estimate_the_handle_only_scatter_and_the_decomposi
     assert "from the handle the delay is not identifiable" in report
     r = results["P01"]
     lo, hi = r["dead_time_interval"]
-    assert f"| P01 | {round(r['true_delay_ms'])} | {round(r['dead_time_ms'])} [{round(lo)}, {round(hi)}] | follower_body |" in report
+    alt = r["dead_time_alt"]  # the quick profile: the other estimator's estimate, no interval
+    assert r["dead_time_method"] == "hammerstein" and alt["method"] == "kernel" and alt["dead_time_interval"] is None
+    assert (f"| P01 | {round(r['true_delay_ms'])} | {round(r['dead_time_ms'])} [{round(lo)}, {round(hi)}] | "
+            f"{round(alt['dead_time_ms'])} | follower_body |") in report
+    assert "**Headline: `hammerstein`**" in report
+    # the robustness table of a simulated cohort: each estimator against the truth, with its coverage
+    rob = results["dead_time"]["robustness"]
+    assert list(rob) == ["hammerstein", "kernel"] and rob["hammerstein"]["n"] == 3
+    covered = sum(lo <= results[p]["true_delay_ms"] <= hi for p in ("P01", "P02", "P03")
+                  for lo, hi in [results[p]["dead_time_interval"]])
+    assert rob["hammerstein"]["covered"] == covered and rob["kernel"]["covered"] is None  # no kernel intervals
+    assert (f"| hammerstein (headline) | {round(rob['hammerstein']['median_abs_error_ms'])} | "
+            f"{rob['hammerstein']['spearman']:+.2f} | {covered} of 3 |") in report
+    assert "on this cohort's follower family (`first_order`" in report
     assert (out / "figures" / "q2_dead_time.png").is_file()
 
 

@@ -12,7 +12,7 @@ import sys
 
 # Every benchmark, in the order a bare ``make bench`` runs them: the quick ones first.
 BENCHMARKS = ("cohort", "dead_time", "decoders", "thesis_full", "study", "playback", "loop_train", "loop_targets",
-              "serve")
+              "serve", "dead_time_coverage")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -28,13 +28,16 @@ def run(cfg: DictConfig) -> Path:
         _check_raw_target(Path(raw_dir), raw_formats)
     paths = c.get("paths")  # None: the study's four; a bad path is one line (sim.paths.parse_paths)
     paths = to_primitive(paths) if OmegaConf.is_config(paths) else paths
+    # the followers' family (sim/followers.py); an unknown one is one line naming cohort.follower.model
+    follower = str(OmegaConf.select(c, "follower.model", default="first_order"))
     started = time.perf_counter()
     try:
-        clean = simulate_clean(int(c.participants), int(c.blocks), int(cfg.seed), float(c.dt), paths)
+        clean = simulate_clean(int(c.participants), int(c.blocks), int(cfg.seed), float(c.dt), paths, follower)
         manifest, frames = simulate_cohort(participants=int(c.participants), blocks=int(c.blocks),
                                            seed=int(cfg.seed), sample_rate_hz=float(c.sample_rate_hz),
                                            dt=float(c.dt), max_gap_samples=int(c.max_gap_samples), clean=clean,
-                                           follower_tracking=bool(c.get("follower_tracking", False)), paths=paths)
+                                           follower_tracking=bool(c.get("follower_tracking", False)), paths=paths,
+                                           follower_model=follower)
     except ValueError as exc:
         raise HhiError(f"cohort: {exc}") from None
     path = write_dataset(target, manifest, frames, overwrite=overwrite)

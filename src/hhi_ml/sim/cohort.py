@@ -12,6 +12,10 @@ participants (the same truth) as the default one.
 ``follower_X``, ``follower_Y``, ``follower_heading``, through the same motion-capture model as
 the handle (noise, occlusions, gap filling). Its noise comes from a stream of its own, seeded by
 ``(seed, participant, FOLLOWER_STREAM)``, so every other column is the same with or without it.
+
+``follower_model`` picks the followers' family (``sim/followers.py``). A family's own parameters
+come from ``(seed, participant, followers.FAMILY_STREAM)``: the participant's stream draws what it
+always drew, so a first-order cohort is unchanged and every family walks the same trials.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from hhi_ml.dataset.gaps import fill_gaps
 from hhi_ml.dataset.io import DatasetManifest
 from hhi_ml.dataset.schema import FOLLOWER
 from hhi_ml.sim.paths import sampled_paths
-from hhi_ml.sim.participant import RANGES, Participant
+from hhi_ml.sim.followers import FAMILY_RANGES, check_model, draw_trial, family_rng
+from hhi_ml.sim.participant import RANGES, Participant, draw_follower
 from hhi_ml.sim.sensor import MotionCapture, WrenchSensor
 from hhi_ml.sim.walker import TrialSpec, simulate_trials
 
@@ -59,6 +64,9 @@ class CleanCohort:
     blocks: int
     seed: int
     paths: dict | None = None  # the cohort's own paths (configuration form), None: the study's four
+    follower_model: str = "first_order"  # the followers' family (sim/followers.py)
+    families: list[dict] | None = None  # per participant: the family's parameters ({} for the first order)
+    trial_families: list[dict] | None = None  # per trial: the family's draws for that walk (a varying delay's phases)
 
     def trials_of(self, index: int):
         """(block, trial, spec, run) of participant ``index``, in recording order."""
@@ -66,20 +74,26 @@ class CleanCohort:
 
 
 def simulate_clean(participants: int = 6, blocks: int = 6, seed: int = 0, dt: float = 0.002,
-                   paths: dict | None = None) -> CleanCohort:
+                   paths: dict | None = None, follower_model: str = "first_order") -> CleanCohort:
     """Draw the participants and integrate every trial (no sensor, no motion capture).
 
     ``paths``: name → segments in configuration form (``sim.paths.parse_paths``); None: the study's four.
+    ``follower_model``: the followers' family (``sim/followers.py``); its own parameters come from
+    a stream of their own, ``(seed, participant, FAMILY_STREAM)``.
     """
     if participants < 1 or blocks < 1:
         raise ValueError("need at least one participant and one block")
+    check_model(follower_model)  # an unknown family is named before anything is drawn
     routes = sampled_paths(paths)  # a bad path is named before anything is drawn
     roots = np.random.SeedSequence(seed).spawn(participants)
-    people, rngs, specs, owners, keys = [], [], [], [], []
+    people, rngs, specs, owners, keys, families, trial_families = [], [], [], [], [], [], []
     for i, root in enumerate(roots):
         rng = np.random.default_rng(root)
-        person = Participant.draw(rng, dt)  # first: the participant does not depend on the paths
+        extra_rng = family_rng(seed, i)
+        # first: the participant does not depend on the paths
+        person, family = draw_follower(rng, dt, follower_model, extra_rng)
         people.append(person)
+        families.append(family)
         rngs.append(rng)
         for block in range(1, blocks + 1):
             for trial, path in enumerate(rng.permutation(list(routes)), start=1):
@@ -93,11 +107,16 @@ def simulate_clean(participants: int = 6, blocks: int = 6, seed: int = 0, dt: fl
                 ))
                 owners.append(i)
                 keys.append((block, trial))
+                trial_families.append(draw_trial(follower_model, extra_rng))
     params = {name: np.array([getattr(people[o], name) for o in owners]) for name in RANGES}
-    runs = simulate_trials(specs, params, dt=dt)
+    # the family's parameters per trial beside the participant's (every trial of a family has the same keys)
+    extra = [families[o] | trial_families[k] for k, o in enumerate(owners)]
+    params.update({name: np.array([e[name] for e in extra]) for name in extra[0]})
+    runs = simulate_trials(specs, params, dt=dt, follower_model=follower_model)
     return CleanCohort(people=people, specs=specs, owners=owners, keys=keys, runs=runs,
                        rng_states=[copy.deepcopy(r.bit_generator.state) for r in rngs],
-                       dt=dt, blocks=blocks, seed=seed, paths=None if paths is None else plain_paths(paths))
+                       dt=dt, blocks=blocks, seed=seed, paths=None if paths is None else plain_paths(paths),
+                       follower_model=follower_model, families=families, trial_families=trial_families)
 
 
 def plain_paths(paths: dict) -> dict[str, list[list]]:
@@ -118,12 +137,15 @@ def simulate_cohort(
     clean: CleanCohort | None = None,
     follower_tracking: bool = False,
     paths: dict | None = None,
+    follower_model: str | None = None,
 ) -> tuple[DatasetManifest, dict[str, pd.DataFrame]]:
     """Simulate the cohort; return its manifest (with ground truth) and one frame per participant.
 
     ``clean`` (from :func:`simulate_clean` with the same arguments) skips the integration.
     ``follower_tracking`` adds the follower's body pose columns (see the module docstring).
     ``paths``: the cohort's own paths (configuration form), None: the study's four.
+    ``follower_model``: the followers' family (``sim/followers.py``), recorded in each truth;
+    None: ``clean``'s, or the first order.
     """
     if participants < 1 or blocks < 1:
         raise ValueError("need at least one participant and one block")
@@ -131,11 +153,15 @@ def simulate_cohort(
     if decimation < 1 or abs(decimation * dt * sample_rate_hz - 1.0) > 1e-9:
         raise ValueError(f"sample_rate_hz {sample_rate_hz} is not a whole fraction of 1/dt = {1 / dt:g} Hz")
     if clean is None:
-        clean = simulate_clean(participants, blocks, seed, dt, paths)
+        clean = simulate_clean(participants, blocks, seed, dt, paths, follower_model or "first_order")
     elif (len(clean.people), clean.blocks, clean.seed, clean.dt) != (participants, blocks, seed, dt):
         raise ValueError("clean cohort was simulated with other participants, blocks, seed or dt")
     elif paths is not None and clean.paths != plain_paths(paths):
         raise ValueError("clean cohort was simulated with other paths")
+    elif follower_model is not None and clean.follower_model != follower_model:
+        raise ValueError(f"clean cohort was simulated with follower model {clean.follower_model}, not {follower_model}")
+    families = clean.families or [{} for _ in clean.people]
+    trial_families = clean.trial_families or [{} for _ in clean.specs]
     people, specs, owners, keys, runs = clean.people, clean.specs, clean.owners, clean.keys, clean.runs
     rngs = []
     for state in clean.rng_states:
@@ -149,7 +175,7 @@ def simulate_cohort(
         rng = rngs[i]
         body_rng = np.random.default_rng(np.random.SeedSequence([int(seed), i, FOLLOWER_STREAM]))
         parts, trials_meta, bias = [], [], None
-        for run, spec, owner, (block, trial) in zip(runs, specs, owners, keys):
+        for run, spec, owner, (block, trial), drawn in zip(runs, specs, owners, keys, trial_families):
             if owner != i:
                 continue
             if trial == 1:
@@ -175,15 +201,17 @@ def simulate_cohort(
             trials_meta.append({"block": block, "trial": trial, "path": spec.path,
                                 "cruise_speed": round(spec.cruise_speed, 4), "samples": n,
                                 "mocap_dropouts": dropouts, "clipped_samples": clipped,
-                                "completed": run["completed"], **extra})
+                                "completed": run["completed"], **extra,
+                                **{k: round(v, 6) for k, v in drawn.items()}})
         frames[pid] = pd.concat(parts, ignore_index=True)
         meta[pid] = {
             "file": f"{pid}.parquet",
             "samples": int(len(frames[pid])),
             "blocks": blocks,
             "trials": len(trials_meta),
-            "truth": {**person.to_dict(),
-                      "phase_margins_deg": {k: round(v, 2) for k, v in person.phase_margins().items()},
+            "truth": {**person.to_dict(), **_family_truth(clean.follower_model, families[i]),
+                      "phase_margins_deg": {k: round(v, 2) for k, v in
+                                            person.phase_margins(clean.follower_model, families[i]).items()},
                       "trials": trials_meta},
         }
     manifest = DatasetManifest(
@@ -202,11 +230,18 @@ def simulate_cohort(
             **({"follower_tracking": True} if follower_tracking else {}),
             # only when given: the default cohort keeps its manifest as it was (the study's four)
             **({"paths": clean.paths} if clean.paths is not None else {}),
+            # only another family than the first order: the default cohort keeps its manifest as it was
+            **({"follower_model": clean.follower_model} if clean.follower_model != "first_order" else {}),
             "parameter_ranges": {k: {"low": lo, "high": hi, "unit": unit, "meaning": doc}
-                                 for k, (lo, hi, unit, doc) in RANGES.items()},
+                                 for k, (lo, hi, unit, doc) in (RANGES | FAMILY_RANGES[clean.follower_model]).items()},
         },
     )
     return manifest, frames
+
+
+def _family_truth(model: str, family: dict) -> dict:
+    """truth.follower_model, and truth.follower (the family's parameters) but for the first order."""
+    return {"follower_model": model, **({"follower": {k: round(v, 6) for k, v in family.items()}} if family else {})}
 
 
 def _follower_body(run: dict, sl: slice, mocap: MotionCapture, rate_hz: float, rng: np.random.Generator,

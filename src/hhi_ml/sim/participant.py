@@ -2,7 +2,9 @@
 
 Every parameter is drawn uniformly from the range in :data:`RANGES` (documented in
 ``docs/simulator.md``). The draw is the participant's ground truth and is written to
-``dataset.json`` so that analyses can be checked against it.
+``dataset.json`` so that analyses can be checked against it. The follower's law is one of
+the families of ``sim/followers.py`` (``cohort.follower.model``); a family's own parameters
+are drawn beside these, from a stream of their own (:func:`draw_follower`).
 """
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+
+from hhi_ml.sim.followers import LAWS, check_model, draw_family
 
 #: name: (low, high, unit, meaning)
 RANGES: dict[str, tuple[float, float, str, str]] = {
@@ -52,6 +56,7 @@ RANGES: dict[str, tuple[float, float, str, str]] = {
 
 
 MIN_MARGIN_DEG = 30.0
+MAX_DRAWS = 1000
 _OMEGA = np.geomspace(0.05, 80.0, 4000)
 
 
@@ -98,38 +103,35 @@ class Participant:
 
     @classmethod
     def draw(cls, rng: np.random.Generator, dt: float, min_margin_deg: float = MIN_MARGIN_DEG) -> "Participant":
-        """Draw from :data:`RANGES` until the follower is a stable controller.
+        """Draw from :data:`RANGES` until the follower is a stable controller (of the first-order
+        family; :func:`draw_follower` for the others).
 
         People who react late also react gently: a draw whose linearised speed or steering
         loop has less than ``min_margin_deg`` of phase margin is rejected, as a follower who
         oscillated with the leader would not walk the protocol.
         """
-        for _ in range(1000):
-            values = {name: float(rng.uniform(lo, hi)) for name, (lo, hi, _, _) in RANGES.items()}
-            # The dead time is realised in whole integration steps; record the realised value.
-            step_ms = dt * 1000.0
-            values["delay_ms"] = round(values["delay_ms"] / step_ms) * step_ms
-            candidate = cls(**values)
-            if min(candidate.phase_margins().values()) >= min_margin_deg:
-                return candidate
-        raise RuntimeError("no stable follower found in 1000 draws; the ranges are inconsistent")
+        return draw_follower(rng, dt, min_margin_deg=min_margin_deg)[0]
 
-    def phase_margins(self) -> dict[str, float]:
-        """Phase margins [deg] of the linearised speed and steering loops (see walker.py).
+    def phase_margins(self, model: str = "first_order", family: dict | None = None) -> dict[str, float]:
+        """Phase margins [deg] of the linearised speed and steering loops (see walker.py) of this
+        participant as a follower of ``model`` with the family's parameters ``family``.
 
-        speed:    L = g_u (K + B s) e^{-sτ} / (s (T_u s + 1))
+        speed:    L = g_u (K + B s) e^{-sτ} H_u(s) / s
         steering: L = (u/s + reach) g_r (K + B s) D / (1 + g_τ k_w (1 + 0.1 s) D),
-                  D = e^{-sτ} / (s (T_r s + 1)), at u = 0.5 and 1.4 m/s; and its inner yaw loop.
+                  D = e^{-sτ} H_r(s) / s, at u = 0.5 and 1.4 m/s; and its inner yaw loop.
+        First order: H = 1 / (T s + 1). Each family (``followers.<law>.linear``) gives its own H,
+        the dead time to check at (a varying delay's largest) and its largest gains.
         """
+        lin = LAWS[check_model(model)].linear(self, family or {})
         s = 1j * _OMEGA
-        tau = self.delay_ms / 1000.0
+        tau = lin["tau"]
         K, B = self.arm_stiffness, self.arm_damping
-        speed = self.speed_gain * (K + B * s) * np.exp(-s * tau) / (s * (self.speed_tau * s + 1))
-        D = np.exp(-s * tau) / (s * (self.turn_tau * s + 1))
+        speed = lin["speed_gain"] * (K + B * s) * np.exp(-s * tau) / (s * lin["speed_den"](s))
+        D = np.exp(-s * tau) / (s * lin["turn_den"](s))
         inner = self.turn_torque_gain * self.wrist_stiffness * (1 + 0.1 * s) * D
         margins = {"speed": _margin(speed), "yaw": _margin(inner)}
         for u in (0.5, 1.4):
-            steer = (u / s + self.reach) * self.turn_gain * (K + B * s) * D / (1 + inner)
+            steer = (u / s + self.reach) * lin["turn_gain"] * (K + B * s) * D / (1 + inner)
             margins[f"steering_{u}"] = _margin(steer)
         return margins
 
@@ -137,14 +139,56 @@ class Participant:
         return {k: round(v, 6) for k, v in asdict(self).items()}
 
 
+def draw_follower(rng: np.random.Generator, dt: float, model: str = "first_order",
+                  family_rng: np.random.Generator | None = None,
+                  min_margin_deg: float = MIN_MARGIN_DEG) -> tuple[Participant, dict[str, float]]:
+    """(participant, family parameters) of a follower of ``model`` (``sim/followers.py``).
+
+    The participant is first drawn from ``rng`` as a first-order follower, as it always has been,
+    and that family's parameters from ``family_rng``. Whatever the family, ``rng`` is used for that
+    and nothing else, so the trials drawn after it from the same stream are the first order's: the
+    families walk the same trials. A person whom the family would destabilise (a second order's
+    overshoot on a stiff velocity coupling, a varying delay at its longest) is no follower of it;
+    then person and family are drawn together from ``family_rng`` until they are stable.
+    """
+    check_model(model)
+    person = _stable(rng, None, dt, "first_order", min_margin_deg)[0]
+    if model == "first_order":
+        return person, {}
+    family = draw_family(model, family_rng)
+    if min(person.phase_margins(model, family).values()) >= min_margin_deg:
+        return person, family
+    return _stable(family_rng, family_rng, dt, model, min_margin_deg)
+
+
+def _stable(rng, family_rng, dt: float, model: str, min_margin_deg: float) -> tuple[Participant, dict[str, float]]:
+    """Draw a participant (``rng``) and their family's parameters (``family_rng``) until the pair
+    has ``min_margin_deg`` of phase margin in every loop."""
+    for _ in range(MAX_DRAWS):
+        values = {name: float(rng.uniform(lo, hi)) for name, (lo, hi, _, _) in RANGES.items()}
+        # The dead time is realised in whole integration steps; record the realised value.
+        step_ms = dt * 1000.0
+        values["delay_ms"] = round(values["delay_ms"] / step_ms) * step_ms
+        candidate = Participant(**values)
+        family = draw_family(model, family_rng) if model != "first_order" else {}
+        if min(candidate.phase_margins(model, family).values()) >= min_margin_deg:
+            return candidate, family
+    raise RuntimeError(f"no stable {model} follower found in {MAX_DRAWS} draws; the ranges are inconsistent")
+
+
 def truth_digest(truth) -> str | None:
     """A short hash of a simulated participant's parameters (dataset.json ``truth``, the
-    :data:`RANGES` keys as recorded): equal for the same person whatever paths they walked,
-    None for a participant without them (a real recording)."""
+    :data:`RANGES` keys as recorded, and the follower's family with its parameters when it is not
+    the first order): equal for the same person whatever paths they walked, None for a
+    participant without them (a real recording)."""
     import hashlib
     import json
 
     if not truth or any(k not in truth for k in RANGES):
         return None
     values = {k: round(float(truth[k]), 6) for k in RANGES}
+    model = truth.get("follower_model", "first_order")
+    if model != "first_order":  # a first-order person's digest is what it was before the families
+        values["follower_model"] = model
+        values["follower"] = {k: round(float(v), 6) for k, v in (truth.get("follower") or {}).items()}
     return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:16]

@@ -24,6 +24,11 @@ Follower (blindfolded: steered only by the wrench, after the dead time τ)
     body:    q̇ = (u + surge · g(u) · sin(ϕ)) t(ψ),  gait phase ϕ̇ = 2π f_step √(u / 1.2)
     gait:    sway(t) = g(u) · (a_sway · sin(ϕ / 2) + a_step · sin ϕ),  bob = a_bob · g(u) · sin(ϕ),  g(u) = min(u / 1.2, 1.3)
 
+    These are the first-order follower's laws (``cohort.follower.model=first_order``); another
+    family (``sim/followers.py``) replaces the speed and turn responses, the dead time, the
+    gains, or turns the hand and the felt frame with a trunk ψ_T ≠ ψ. The loop asks the
+    family's law for those pieces; the first order's are the arithmetic above, unchanged.
+
 Handle (what motion capture sees)
     p_H = w p_L + (1 − w) p_F,  θ_H = w θ_L + (1 − w) ψ        (w = leader_share)
 
@@ -43,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hhi_ml.sim import followers
 from hhi_ml.sim.paths import SAMPLED, SampledPath
 
 G_NORM = 1.2  # m/s at which gait amplitudes and step frequency are quoted
@@ -199,11 +205,12 @@ FOLLOWER_KEYS = ("follower_X", "follower_Y", "follower_heading")  # the body q a
 
 def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: float = 0.002,
                     settle_s: float = 1.0, ramp_s: float = 1.6, curve_slowdown: float = 0.3,
-                    stop_decel: float = 0.7, record_leader: bool = False):
+                    stop_decel: float = 0.7, record_leader: bool = False, follower_model: str = "first_order"):
     """Integrate every trial; return per-trial dicts of arrays at the integration rate.
 
     ``params`` maps each :class:`~hhi_ml.sim.participant.Participant` field to an array with one
-    value per trial (trials of different participants can be simulated together).
+    value per trial (trials of different participants can be simulated together), and with
+    ``follower_model`` (``sim/followers.py``, one for all the trials) that family's parameters.
     ``record_leader`` adds ``leader``: the leader's hand (x, y), path heading, bob, pace v, arc
     length s and place on the path (path_x, path_y) per step — the closed-loop playback's leader.
     Every trial also carries the follower's body q and heading ψ (``FOLLOWER_KEYS``) per step.
@@ -213,9 +220,8 @@ def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: f
     leader = Leader(specs, dt, ramp_s, curve_slowdown, stop_decel)
     t_max = float(np.max(leader.length / leader.vc)) + ramp_s + 6.0
     steps = int(t_max / dt)
-    delay = np.rint(params["delay_ms"] / 1000.0 / dt).astype(int)
-
     P = params
+    follower = followers.law(follower_model, P, steps, dt)
     K, B, w, reach = P["arm_stiffness"], P["arm_damping"], P["leader_share"], P["reach"]
     k_w = P["wrist_stiffness"]
     tan_pitch = np.tan(np.radians(P["arm_pitch_deg"]))
@@ -227,7 +233,7 @@ def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: f
     phase = np.array([s.gait_phase for s in specs])
     felt = np.zeros((steps, 3, n))  # f_fwd, f_lat, τ_yaw as felt, for the delay line
     prev_pL = prev_pF = None
-    prev_thL = np.zeros(n); prev_psi = np.zeros(n)
+    prev_thL = np.zeros(n); prev_trunk = np.zeros(n)
     stopped_at = np.full(n, -1)
     out = {k: np.zeros((steps, n)) for k in ("X", "Y", "heading", "u", "r", *FOLLOWER_KEYS)}
     wrench = np.zeros((steps, n, 6))
@@ -243,41 +249,47 @@ def simulate_trials(specs: list[TrialSpec], params: dict[str, np.ndarray], dt: f
 
         # --- follower's hand and the handle ---
         g = np.clip(u / G_NORM, 0.0, 1.3)
-        tF = np.stack([np.cos(psi), np.sin(psi)], axis=1)
-        nF = np.stack([-np.sin(psi), np.cos(psi)], axis=1)
+        tW = np.stack([np.cos(psi), np.sin(psi)], axis=1)  # the walking direction
+        trunk = follower.trunk(psi, phase, g)  # the trunk's heading carries the hand (ψ but for gait_yaw)
+        if trunk is psi:  # the hand's frame is the walking frame, computed as it always was
+            tF, nF = tW, np.stack([-np.sin(psi), np.cos(psi)], axis=1)
+        else:
+            tF = np.stack([np.cos(trunk), np.sin(trunk)], axis=1)
+            nF = np.stack([-np.sin(trunk), np.cos(trunk)], axis=1)
         sway = g * (P["sway_m"] * np.sin(phase / 2) + P["hand_step_m"] * np.sin(phase))
         bob = P["bob_m"] * g * np.sin(phase)
         pF = q + reach[:, None] * tF + sway[:, None] * nF
         if prev_pL is None:
             prev_pL, prev_pF = pL.copy(), pF.copy()
         f = arm_force(K, B, pL, pF, prev_pL, prev_pF, dt)
-        thH = w * thL + (1 - w) * psi
+        thH = w * thL + (1 - w) * trunk
         pH = w[:, None] * pL + (1 - w[:, None]) * pF
         f_fwd_H, f_lat_H = handle_frame(f, thH)
         f_up = 0.5 * K * (bob_L - bob) + tan_pitch * f_fwd_H
-        tau_yaw = wrist_torque(k_w, thL, psi, prev_thL, prev_psi, dt)
-        prev_pL, prev_pF, prev_thL, prev_psi = pL, pF, thL, psi.copy()
+        tau_yaw = wrist_torque(k_w, thL, trunk, prev_thL, prev_trunk, dt)
+        prev_pL, prev_pF, prev_thL, prev_trunk = pL, pF, thL, trunk.copy()
 
         wrench[k] = sensor_wrench(f_fwd_H, f_lat_H, f_up, tau_yaw, lever, grips)
         out["X"][k], out["Y"][k], out["heading"][k] = pH[:, 0], pH[:, 1], thH
         out["u"][k], out["r"][k] = u, r
         # the follower's body (trunk) pose, what a second rigid body would see
-        out["follower_X"][k], out["follower_Y"][k], out["follower_heading"][k] = q[:, 0], q[:, 1], psi
+        out["follower_X"][k], out["follower_Y"][k], out["follower_heading"][k] = q[:, 0], q[:, 1], trunk
 
         # --- the follower feels the wrench now and responds to what it felt τ ago ---
         felt[k, 0] = np.einsum("ij,ij->i", f, tF)
         felt[k, 1] = np.einsum("ij,ij->i", f, nF)
         felt[k, 2] = tau_yaw
-        idx = np.maximum(k - delay, 0)
+        idx = follower.felt_at(k)
         f_fwd, f_lat, t_yaw = felt[idx, 0, rows], felt[idx, 1, rows], felt[idx, 2, rows]
+        g_u, g_r = follower.gains(f_fwd, f_lat)
         drive = _dead_sat(f_fwd, P["deadband"], P["saturation"])
         drive = np.where(drive < 0, P["brake_ratio"] * drive, drive)
-        u += (P["speed_gain"] * drive - u) * dt / P["speed_tau"]
+        u = follower.speed(u, g_u * drive)
         u = np.maximum(u, -0.3)  # a follower may step back, not walk backwards
-        r_cmd = P["turn_gain"] * _dead_sat(f_lat, P["deadband"], P["saturation"]) + P["turn_torque_gain"] * t_yaw
-        r += (r_cmd - r) * dt / P["turn_tau"]
+        r_cmd = g_r * _dead_sat(f_lat, P["deadband"], P["saturation"]) + P["turn_torque_gain"] * t_yaw
+        r = follower.turn(r, r_cmd)
         u_eff = u + P["surge"] * g * np.sin(phase)
-        q = q + (u_eff * dt)[:, None] * tF
+        q = q + (u_eff * dt)[:, None] * tW
         psi = psi + r * dt
         phase = phase + 2 * np.pi * P["step_hz"] * np.sqrt(np.maximum(u, 0.0) / G_NORM) * dt
 

@@ -33,11 +33,12 @@ filter A(q), an AR(``noise_order``) model of the residuals of a first fit (Yule�
 over trials): one linear filter on both sides leaves the model as it is and makes least squares
 a prediction-error fit with that noise model. Motion-capture gaps arrive interpolated.
 
-**Uncertainty.** A bootstrap over trials: trials drawn with replacement, every (τ, T) on the
-fine grid refitted from the same per-trial sums, the argmin taken per draw; the interval is its
-2.5–97.5 %. The noise model and the T grid are held at the full data's. It is the sampling
-uncertainty only: a model error common to all trials (the 1–2 ms of the simulator's own
-integration step, say) is not in it.
+**Uncertainty.** A bootstrap over units (``units``: one label per trial, e.g. its block — on imported
+data one alignment lag per block shifts all its trials — else each trial its own): units drawn with
+replacement, each trial weighted by its unit's count, every (τ, T) on the fine grid refitted from
+the same per-trial sums, the argmin taken per draw; the interval is its 2.5–97.5 %. The noise
+model and the T grid are held at the full data's. It is the sampling uncertainty only: a model
+error common to all trials (the 1–2 ms of the simulator's own integration step, say) is not in it.
 
 **Assumptions and limits.** One dead time for speed and turning, constant within a participant;
 first-order dynamics after a static nonlinearity of the driving channel (second-order or
@@ -237,9 +238,10 @@ def _argmin_refined(j: np.ndarray) -> float:
 def fit_dead_time(inputs: list[np.ndarray], outputs: list[np.ndarray], rate_hz: float, *,
                   max_delay_ms: float = 300.0, prefilter_hz: float = 5.0, noise_order: int = 10,
                   time_constants_s=TIME_CONSTANTS_S, gait: bool = True, n_boot: int = 200,
-                  seed: int = 0) -> dict:
+                  seed: int = 0, units=None) -> dict:
     """Dead time [ms] from per-trial inputs (n_k, 6) (:func:`follower_wrench`) to outputs (n_k, 2)
-    (:func:`body_motion`, unfiltered), with a bootstrap interval over trials (module docstring)."""
+    (:func:`body_motion`, unfiltered), with a bootstrap interval over ``units`` (one label per
+    trial, e.g. its block, whose trials are drawn together; None: each trial its own unit)."""
     shifts = int(round(max_delay_ms * rate_hz / 1000.0))
     need = shifts + noise_order + 20
     pairs = [(np.asarray(x, float), np.asarray(y, float)) for x, y in zip(inputs, outputs) if len(x) > need]
@@ -250,7 +252,11 @@ def fit_dead_time(inputs: list[np.ndarray], outputs: list[np.ndarray], rate_hz: 
     Ts = np.asarray(time_constants_s, float)
     rng = np.random.default_rng(seed)
     n = len(pairs)
-    weights = np.vstack([np.ones(n), rng.multinomial(n, np.full(n, 1.0 / n), n_boot)])  # row 0: the data
+    member = _unit_members(units, inputs, need)
+    n_units = n if member is None else int(member.max()) + 1
+    counts = rng.multinomial(n_units, np.full(n_units, 1.0 / n_units), n_boot)
+    # a trial weighs what its unit was drawn (with units=None each trial is its unit: the same draws as ever)
+    weights = np.vstack([np.ones(n), counts if member is None else counts[:, member]])  # row 0: the data
     log_cost, t_best = [], []
     step_hz = step_frequency([lowpass(y[:, 0], prefilter_hz, rate_hz) for _, y in pairs], rate_hz) if gait else None
     for o in range(len(OUTPUTS)):
@@ -282,8 +288,21 @@ def fit_dead_time(inputs: list[np.ndarray], outputs: list[np.ndarray], rate_hz: 
         "time_constants_s": {name: float(tb[0, best]) for name, tb in zip(OUTPUTS, t_best)},
         "at_limit": bool(draws[0] <= 0.0 or draws[0] >= shifts * step_ms),
         "profile": {"lag_ms": (np.arange(shifts + 1) * step_ms).tolist(), "log_likelihood": (-joint[0]).tolist()},
-        "step_hz": step_hz, "n_trials": n, "n_boot": int(n_boot),
+        "step_hz": step_hz, "n_trials": n, "n_boot": int(n_boot), "n_units": n_units,
+        "unit": "trial" if member is None else "block",
     }
+
+
+def _unit_members(units, inputs, need: int) -> np.ndarray | None:
+    """Each kept trial's (longer than ``need`` samples) unit as an index 0…, None without ``units``."""
+    if units is None:
+        return None
+    units = list(units)
+    if len(units) != len(inputs):
+        raise HhiError(f"dead time: {len(units)} unit labels for {len(inputs)} trials; expected one per trial")
+    kept = [u for u, x in zip(units, inputs) if len(x) > need]
+    names = list(dict.fromkeys(kept))
+    return np.array([names.index(u) for u in kept])
 
 
 def trials_from_frame(frame, rate_hz: float, source: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -315,8 +334,9 @@ def source_of(frame) -> str:
     return "follower_body" if all(c in frame.columns for c in FOLLOWER) else "handle"
 
 
-def participant_dead_time(frame, rate_hz: float, source: str | None = None, **options) -> dict:
-    """:func:`fit_dead_time` on one participant's canonical frame; ``source`` defaults to :func:`source_of`."""
+def participant_dead_time(frame, rate_hz: float, source: str | None = None, units=None, **options) -> dict:
+    """:func:`fit_dead_time` on one participant's canonical frame; ``source`` defaults to :func:`source_of`,
+    ``units`` one label per trial in ``groupby(["block", "trial"])`` order (None: trials)."""
     source = source or source_of(frame)
     inputs, outputs = trials_from_frame(frame, rate_hz, source)
-    return {**fit_dead_time(inputs, outputs, rate_hz, **options), "source": source}
+    return {**fit_dead_time(inputs, outputs, rate_hz, units=units, **options), "source": source}

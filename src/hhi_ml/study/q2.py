@@ -99,12 +99,23 @@ def participant_dead_time(frame: pd.DataFrame, rate_hz: float, max_lag_ms: float
     return dead_time(np.concatenate(forces), np.concatenate(motion), np.concatenate(trial), rate_hz, max_lag_ms)
 
 
+def follower_model(truth) -> str | None:
+    """A simulated participant's follower family (dataset.json ``truth.follower_model``; a cohort
+    simulated before the families were is first_order), None for a recording."""
+    if not truth:
+        return None
+    return str(truth.get("follower_model", "first_order")) if "delay_ms" in truth else None
+
+
 def participant_delays(task: tuple) -> tuple[dict, dict]:
-    """(FIR onset, dead time and shift lags) of one participant: ``task`` = (frame, truth, options)."""
-    frame, truth, o = task
+    """(FIR onset, dead time and shift lags) of one participant: ``task`` = (frame, truth, options, meta),
+    ``meta`` its dataset.json entry (an imported participant's bootstrap draws blocks)."""
+    frame, truth, o, meta = task
     fir = participant_dead_time(frame, o["rate_hz"], o["max_lag_ms"])
+    units = q2_dead_time.resampling_units(frame, meta, o["resample"])
     dt = q2_dead_time.participant(frame, o["rate_hz"], truth, o["labeller"], source=o["source"],
-                                  max_delay_ms=o["max_delay_ms"], n_boot=o["n_boot"], outputs=o["outputs"])
+                                  max_delay_ms=o["max_delay_ms"], n_boot=o["n_boot"], outputs=o["outputs"],
+                                  method=o["method"], units=units, alt_n_boot=o["alt_n_boot"])
     return fir, dt
 
 
@@ -153,11 +164,16 @@ def run(ctx: StudyContext) -> Section:
     # each participant's dead time and FIR onset: data only, so on the workers, one participant each
     options = {"rate_hz": ctx.rate_hz, "labeller": labeller, "source": dt_source, "outputs": list(ctx.outputs),
                "max_lag_ms": float(cfg.deadtime_max_lag_ms), "max_delay_ms": float(dt_cfg.get("max_delay_ms", 300.0)),
-               "n_boot": int(dt_cfg.get("n_boot", 200))}
+               "n_boot": int(dt_cfg["n_boot"]), "method": str(dt_cfg["method"]), "resample": str(dt_cfg["resample"]),
+               "alt_n_boot": int(dt_cfg["alt_n_boot"])}
+    for key, allowed in (("method", q2_dead_time.ESTIMATORS), ("resample", q2_dead_time.RESAMPLE)):
+        if options[key] not in allowed:  # before the dead times run on the workers
+            raise HhiError(f"study.q2.dead_time.{key}={options[key]}: expected {', '.join(allowed)}")
     # kept on Q2's parent run, keyed by participant, options, data and code: a resumed study reads them back
     people = ctx.participants
     delays = dict(zip(people, ctx.map_keyed(
-        "q2", participant_delays, lambda i: (ctx.frame(people[i]), ctx.truth(people[i]), options),
+        "q2", participant_delays,
+        lambda i: (ctx.frame(people[i]), ctx.truth(people[i]), options, ctx.manifest.participants.get(people[i], {})),
         [{"analysis": "participant_delays", "participant": p, "options": options} for p in people])))
     results, estimates, curves = {}, [], {o: {} for o in ctx.outputs}
     change_tables = {o: {} for o in ctx.outputs}
@@ -189,7 +205,7 @@ def run(ctx: StudyContext) -> Section:
         results[p] = {"best_delay_ms": first["best_delay_ms"], "interval": first["interval"],
                       "n_units": first["n_units"], "repetitions": first["repetitions"], "by_output": entry,
                       **dt, "fir_onset_ms": fir["dead_time_ms"], "fir_peak_ms": fir["peak_ms"],
-                      "true_delay_ms": true_delay}
+                      "true_delay_ms": true_delay, "follower_model": follower_model(ctx.truth(p))}
         estimates.append(line)
     figures = [ctx.figure(curves_plot(curves[o], {p: results[p]["true_delay_ms"] for p in results}, output_label(o)),
                           f"q2_r2_vs_shift_{o}.png") for o in ctx.outputs]
@@ -199,7 +215,8 @@ def run(ctx: StudyContext) -> Section:
     agreement = {name: q2_dead_time.agreement(truth, [results[p].get(key) for p in ctx.participants])
                  for name, key in (("estimate", "dead_time_ms"), ("handle", "handle_dead_time_ms"),
                                    ("fir_onset", "fir_onset_ms"))}
-    dead_time = {**agreement, "controller_lag_ms": controller,
+    dead_time = {**agreement, "controller_lag_ms": controller, "method": options["method"],
+                 "robustness": q2_dead_time.robustness(results, ctx.participants),
                  "sources": sorted({results[p]["dead_time_source"] for p in ctx.participants})}
     md = report(ctx, estimates, change_tables, results, ranks, headline)
     md += "\n" + "\n".join(q2_dead_time.markdown(results, ctx.participants, controller, agreement,

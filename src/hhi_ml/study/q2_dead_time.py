@@ -19,7 +19,15 @@ import numpy as np
 from scipy.stats import spearmanr
 
 from hhi_ml.dataset.schema import FOLLOWER, WRENCH
+from hhi_ml.errors import HhiError
 from hhi_ml.study.dead_time import participant_dead_time, source_of
+from hhi_ml.study.dead_time_kernel import participant_kernel_dead_time
+
+#: the two estimators of the follower's dead time, by the name results.json gives them
+#: (``q2.<P>.dead_time_method``): the regularised impulse response's onset, which assumes no
+#: response family, and the first-order Hammerstein fit, whose model is one family
+ESTIMATORS = {"kernel": participant_kernel_dead_time, "hammerstein": participant_dead_time}
+RESAMPLE = ("auto", "block", "trial")
 
 #: the labels' outputs and the estimator's, and the simulator's time constant of each
 OUTPUTS = {"v": ("speed", "speed_tau"), "omega": ("turn_rate", "turn_tau")}
@@ -110,16 +118,43 @@ def _velocities(frame, rate_hz: float, smoothing_s: float):
     return out
 
 
+def resampling_units(frame, meta: Mapping, resample: str = "auto") -> list | None:
+    """The bootstrap's unit per trial (in ``groupby(["block", "trial"])`` order): its block when the
+    participant's data came through an importer (``auto``: dataset.json has the importer's
+    ``provenance``) — force and motion are aligned once per block there, so one alignment lag shifts
+    all of a block's trials together and they are not independent draws — else None (trials)."""
+    if resample not in RESAMPLE:
+        raise HhiError(f"study.q2.dead_time.resample={resample}: expected {', '.join(RESAMPLE)}")
+    if resample == "trial" or (resample == "auto" and not (meta or {}).get("provenance")):
+        return None
+    return [int(block) for (block, _), _ in frame.groupby(["block", "trial"], sort=False)]
+
+
 def participant(frame, rate_hz: float, truth: Mapping, options: dict, *, source: str | None = None,
-                max_delay_ms: float = 300.0, n_boot: int = 200, outputs=tuple(OUTPUTS)) -> dict:
-    """The dead time (and, with the follower's body, the handle-only estimate) and the shift lags."""
+                max_delay_ms: float = 300.0, n_boot: int = 200, outputs=tuple(OUTPUTS), method: str = "hammerstein",
+                units: list | None = None, alt_n_boot: int = 0) -> dict:
+    """Both estimators' dead times (``method`` the headline, with ``n_boot`` draws; the other under
+    ``dead_time_alt``, with ``alt_n_boot``), with the follower's body also the headline's handle-only
+    estimate, and the shift lags."""
+    if method not in ESTIMATORS:
+        raise HhiError(f"study.q2.dead_time.method={method}: expected {' or '.join(ESTIMATORS)}")
     source = source or source_of(frame)
-    est = participant_dead_time(frame, rate_hz, source, max_delay_ms=max_delay_ms, n_boot=n_boot)
+    (other,) = set(ESTIMATORS) - {method}
+    kw = {"max_delay_ms": max_delay_ms, "units": units}
+    fits = {method: ESTIMATORS[method](frame, rate_hz, source, n_boot=n_boot, **kw),
+            other: ESTIMATORS[other](frame, rate_hz, source, n_boot=alt_n_boot, **kw)}
+    est, first_order, alt = fits[method], fits["hammerstein"], fits[other]
     out = {"dead_time_ms": est["dead_time_ms"], "dead_time_interval": est["interval"], "dead_time_source": source,
-           "dead_time_by_output": est["by_output"], "dead_time_time_constants_s": est["time_constants_s"],
-           "dead_time_at_limit": est["at_limit"], "dead_time_n_trials": est["n_trials"]}
+           "dead_time_method": method, "dead_time_unit": est["unit"], "dead_time_n_units": est["n_units"],
+           "dead_time_by_output": est["by_output"], "dead_time_at_limit": est["at_limit"],
+           "dead_time_n_trials": est["n_trials"],
+           # the first-order fit's time constants, whichever estimator is the headline (τ̂ + T̂ below)
+           "dead_time_time_constants_s": first_order["time_constants_s"],
+           "dead_time_alt": {"method": other, "dead_time_ms": alt["dead_time_ms"], "dead_time_interval": alt["interval"],
+                             "by_output": alt["by_output"], "unit": alt["unit"], "n_units": alt["n_units"],
+                             "at_limit": alt["at_limit"]}}
     if source == "follower_body":
-        handle = participant_dead_time(frame, rate_hz, "handle", max_delay_ms=max_delay_ms, n_boot=n_boot)
+        handle = ESTIMATORS[method](frame, rate_hz, "handle", n_boot=n_boot, **kw)
         out.update(handle_dead_time_ms=handle["dead_time_ms"], handle_dead_time_interval=handle["interval"])
     series = _velocities(frame, rate_hz, options["smoothing_s"])
     names = [name for name in ("labels", "handle", "follower") if series[name]]
@@ -133,7 +168,7 @@ def participant(frame, rate_hz: float, truth: Mapping, options: dict, *, source:
         name, tau_key = OUTPUTS[o]
         if truth.get("delay_ms") is not None and truth.get(tau_key) is not None:
             lags[o]["true_response"] = float(truth["delay_ms"] + 1000.0 * truth[tau_key])
-        lags[o]["estimated_response"] = float(est["dead_time_ms"] + 1000.0 * est["time_constants_s"][name])
+        lags[o]["estimated_response"] = float(first_order["dead_time_ms"] + 1000.0 * first_order["time_constants_s"][name])
     out["shift_lags_ms"] = lags
     return out
 
@@ -147,6 +182,26 @@ def agreement(truth: list, estimates: list) -> dict:
     rho = spearmanr(t, e).statistic if len(pairs) >= 3 and np.ptp(e) > 0 and np.ptp(t) > 0 else np.nan
     return {"median_abs_error_ms": float(np.median(np.abs(e - t))), "spearman": None if np.isnan(rho) else float(rho),
             "n": len(pairs)}
+
+
+def coverage(truth: list, intervals: list) -> dict:
+    """How many 95 % intervals contain the truth, of those with both, and their median width [ms]."""
+    pairs = [(t, i) for t, i in zip(truth, intervals) if t is not None and i is not None]
+    if not pairs:
+        return {"covered": None, "n": 0, "median_width_ms": None}
+    return {"covered": sum(lo <= t <= hi for t, (lo, hi) in pairs), "n": len(pairs),
+            "median_width_ms": float(np.median([hi - lo for _, (lo, hi) in pairs]))}
+
+
+def robustness(results: dict, people: list[str]) -> dict:
+    """Per estimator (the headline first): agreement with the truth and coverage of its intervals."""
+    truth = [results[p].get("true_delay_ms") for p in people]
+    head = results[people[0]]["dead_time_method"]
+    alt = results[people[0]]["dead_time_alt"]["method"]
+    return {head: {**agreement(truth, [results[p]["dead_time_ms"] for p in people]),
+                   **coverage(truth, [results[p]["dead_time_interval"] for p in people])},
+            alt: {**agreement(truth, [results[p]["dead_time_alt"]["dead_time_ms"] for p in people]),
+                  **coverage(truth, [results[p]["dead_time_alt"]["dead_time_interval"] for p in people])}}
 
 
 def scatter_plot(results: dict, people: list[str]):
@@ -194,21 +249,32 @@ def markdown(results: dict, people: list[str], controller: dict, stats: dict, la
     for p in people:
         r = results[p]
         by, tc = r["dead_time_by_output"], r["dead_time_time_constants_s"]
+        alt = r["dead_time_alt"]
         rows.append({"participant": p, "true delay [ms]": _ms(r.get("true_delay_ms")),
-                     "dead time [ms] (95 %)": _ms(r["dead_time_ms"], r["dead_time_interval"]),
+                     f"dead time [ms] (95 %), {r['dead_time_method']}": _ms(r["dead_time_ms"], r["dead_time_interval"]),
+                     f"{alt['method']} [ms] (95 %)": _ms(alt["dead_time_ms"], alt["dead_time_interval"]),
                      "source": r["dead_time_source"],
                      "speed / turn rate alone [ms]": f"{by['speed']:.0f} / {by['turn_rate']:.0f}",
-                     "time constant T speed / turn [s]": f"{tc['speed']:.2f} / {tc['turn_rate']:.2f}",
+                     "first-order T speed / turn [s]": f"{tc['speed']:.2f} / {tc['turn_rate']:.2f}",
                      "handle only [ms] (95 %)": _ms(r.get("handle_dead_time_ms"), r.get("handle_dead_time_interval")),
                      "FIR onset [ms]": _ms(r.get("fir_onset_ms"))})
+    head, units = results[people[0]]["dead_time_method"], sorted({results[p]["dead_time_unit"] for p in people})
     md = ["### The follower's dead time", "",
-          "From the wrench to the follower's own motion in closed loop (`study/dead_time.py`, method and limits in "
-          "[docs/q2.md](../../docs/q2.md)): speed and turn rate as first-order responses, after one shared dead time, "
-          "of a static nonlinearity of the wrench in the follower's frame; the step's surge partialled out of the "
-          "speed; errors whitened; the dead time by profile likelihood, its interval a 95 % bootstrap over trials. "
+          "From the wrench to the follower's own motion in closed loop, by two estimators (method, assumptions and "
+          "limits in [docs/q2.md](../../docs/q2.md)). `kernel` (`study/dead_time_kernel.py`): the onset of a "
+          "regularised impulse response from the wrench in the follower's frame to its speed and turn rate — it "
+          "assumes a causal, stable, linearised response that starts at the dead time, not its shape. `hammerstein` "
+          "(`study/dead_time.py`): speed and turn rate as first-order responses of a static nonlinearity of the "
+          "wrench after one shared dead time, the step's surge partialled out — one response family. "
+          f"**Headline: `{head}`** (`study.q2.dead_time.method`; why, and how far each held on followers of other "
+          "families: docs/q2.md, \"Robustness, measured\"). Intervals: 95 % bootstrap over "
+          f"{' and '.join(u + 's' for u in units)} (`kernel` refits every fitted part per draw; `hammerstein` its "
+          "dead time and time constants, its noise model and knots held at the data's). "
           f"Source: {', '.join(f'`{s}`' for s in sources)} (`follower_body`: the follower's trunk, a second rigid "
           f"body; `handle`: the handle's own pose, when the data have no body) ([scatter](figures/{figure})).", "",
           to_markdown(pd.DataFrame(rows).set_index("participant")), ""]
+    if all(results[p].get("true_delay_ms") is not None for p in people):
+        md += robustness_markdown(results, people)
     est, handle, fir = stats.get("estimate", {}), stats.get("handle", {}), stats.get("fir_onset", {})
     if est.get("n"):
         text = (f"Against the simulator's true delays the estimate ({', '.join(sources)}) is off by a median "
@@ -247,6 +313,22 @@ def markdown(results: dict, people: list[str], controller: dict, stats: dict, la
                to_markdown(pd.DataFrame(rows).set_index(["participant", "output"])), ""]
         md += [_decomposition_sentence(results, people, controller, labels), ""]
     return md
+
+
+def robustness_markdown(results: dict, people: list[str]) -> list[str]:
+    """The robustness table of a simulated cohort: each estimator against the truth, its intervals' coverage."""
+    from hhi_ml.tables import to_markdown
+    import pandas as pd
+
+    families = sorted({str(results[p].get("follower_model") or "first_order") for p in people})
+    rows = [{"estimator": name + (" (headline)" if i == 0 else ""), "median abs error [ms]": _ms(r["median_abs_error_ms"]),
+             "Spearman ρ": _rho(r["spearman"]),
+             "95 % intervals containing the truth": "–" if not r["n"] else f"{r['covered']} of {r['n']}",
+             "median width [ms]": _ms(r["median_width_ms"])}
+            for i, (name, r) in enumerate(robustness(results, people).items())]
+    return [f"Against the simulator's truth, on this cohort's follower family ({', '.join(f'`{f}`' for f in families)}; "
+            "every family, over 50 cohorts each: docs/q2.md, `make bench ARGS=dead_time_coverage`):", "",
+            to_markdown(pd.DataFrame(rows).set_index("estimator")), ""]
 
 
 def _decomposition_sentence(results, people, controller, labels) -> str:

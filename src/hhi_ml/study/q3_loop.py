@@ -228,11 +228,13 @@ def unseen_dataset(ctx: StudyContext, paths, blocks: int):
     sensor = WrenchSensor(**{k: tuple(v) if isinstance(v, list) else v for k, v in prov.get("sensor", {}).items()})
     dt = float(prov.get("integration_dt_s", 0.002))
     try:
-        clean = simulate_clean(int(prov["participants"]), int(blocks), int(prov["seed"]), dt, paths)
+        # the same people: the same seed and follower family (dataset.json names a family other than first_order)
+        family = str(prov.get("follower_model", "first_order"))
+        clean = simulate_clean(int(prov["participants"]), int(blocks), int(prov["seed"]), dt, paths, family)
         manifest, frames = simulate_cohort(participants=int(prov["participants"]), blocks=int(blocks),
                                            seed=int(prov["seed"]), sample_rate_hz=ctx.rate_hz, dt=dt, sensor=sensor,
                                            clean=clean, follower_tracking=bool(prov.get("follower_tracking")),
-                                           paths=paths)
+                                           paths=paths, follower_model=family)
     except (KeyError, ValueError) as exc:
         raise HhiError(f"study.q3.unseen_paths: {exc}") from None
     target = unseen_dir(ctx)
