@@ -110,7 +110,14 @@ def follower_model(truth) -> str | None:
 def participant_delays(task: tuple) -> tuple[dict, dict]:
     """(FIR onset, dead time and shift lags) of one participant: ``task`` = (frame, truth, options, meta),
     ``meta`` its dataset.json entry (an imported participant's bootstrap draws blocks)."""
+    from threadpoolctl import threadpool_limits
+
     frame, truth, o, meta = task
+    with threadpool_limits(1, user_api="blas"):  # the study's workers, one per core: a second BLAS thread
+        return _participant_delays(frame, truth, o, meta)  # only contends (it made the kernel's eigh 10–100× slower)
+
+
+def _participant_delays(frame, truth, o: dict, meta) -> tuple[dict, dict]:
     fir = participant_dead_time(frame, o["rate_hz"], o["max_lag_ms"])
     units = q2_dead_time.resampling_units(frame, meta, o["resample"])
     dt = q2_dead_time.participant(frame, o["rate_hz"], truth, o["labeller"], source=o["source"],
