@@ -15,9 +15,9 @@ help: ## list the targets
 
 $(STAMP): pyproject.toml requirements.lock
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	# torch first and pinned, so nothing can pull a CUDA build. No byte-compiling at install
-	# (--no-compile): Python compiles a module the first time it is imported, and most of
-	# torch's and MLflow's never are (it halved the install: 120 s -> 60 s on a clean clone).
+	# torch first and pinned, so nothing can pull a CUDA build. Nothing is byte-compiled while it
+	# is installed (pip compiles one file after another); all of it is compiled at the end, on
+	# every core.
 	$(BIN)/pip install -q --no-compile torch==2.13.0
 	# The lock pins the whole tree (pip freeze): nothing to resolve (--no-deps); pip check proves it
 	# complete. uv (pinned) installs it in parallel (≈ 5 s against pip's 45 s); torch is left out
@@ -29,6 +29,10 @@ $(STAMP): pyproject.toml requirements.lock
 		|| $(BIN)/pip install -q --no-compile --no-deps -r requirements.lock
 	$(BIN)/pip install -q --no-compile --no-deps -e .
 	$(BIN)/pip check
+	# Compiled ahead, since a machine may set PYTHONDONTWRITEBYTECODE (this one does), and then every
+	# process would compile torch, scipy and Lightning again on import (4 s each). Some packages
+	# ship files that are not Python 3.11 (templates, tests), which compileall reports: not an error.
+	@$(BIN)/python -m compileall -q -j 0 $(VENV)/lib > /dev/null || true
 	@touch $@
 
 install: $(STAMP) ## create .venv and install the pinned dependencies
@@ -72,9 +76,12 @@ retrain: $(STAMP) ## retrain new or changed participants, promote the better (AR
 	$(HHI) retrain $(ARGS)
 
 # Two workers, one per core; a test file stays on one worker, so its module fixtures (a tiny study,
-# a server) are built once. ARGS="-n 0 tests/models" runs a part in this process.
+# a server) are built once. Files go out in the collection's order (--no-loadscope-reorder: xdist
+# would send the files with the most tests first, which left the slowest, one-test end-to-end
+# files for last); tests/conftest.py puts the slowest first. ARGS="-n 0 tests/models" runs a part
+# in this process.
 test: $(STAMP) ## the test suite (what CI runs)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile $(ARGS)
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder $(ARGS)
 
 bench: $(STAMP) ## benchmarks, printing measured numbers
 	$(BIN)/python -m hhi_ml.bench $(ARGS)
