@@ -76,12 +76,9 @@ retrain: $(STAMP) ## retrain new or changed participants, promote the better (AR
 	$(HHI) retrain $(ARGS)
 
 # Two workers, one per core; a test file stays on one worker, so its module fixtures (a tiny study,
-# a server) are built once. Files go out in the collection's order (--no-loadscope-reorder: xdist
-# would send the files with the most tests first, which left the slowest, one-test end-to-end
-# files for last); tests/conftest.py puts the slowest first. ARGS="-n 0 tests/models" runs a part
-# in this process.
+# a server) are built once. ARGS="-n 0 tests/models" runs a part in this process.
 test: $(STAMP) ## the test suite (what CI runs)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder $(ARGS)
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile $(ARGS)
 
 bench: $(STAMP) ## benchmarks, printing measured numbers
 	$(BIN)/python -m hhi_ml.bench $(ARGS)

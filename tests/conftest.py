@@ -62,15 +62,14 @@ def tracking(tmp_path):
     return [f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifacts={tmp_path}/artifacts"]
 
 
-# The slowest files (end-to-end studies, servers, CLI processes), first: `make test` runs files on
-# two workers (--dist loadfile), and one started last would leave the other worker idle while it runs.
+# The slowest files (end-to-end studies, servers, CLI processes), first. Under `make test`'s
+# --dist loadfile, xdist sends the files with the most tests first and this order only breaks its
+# ties: sending these first (--no-loadscope-reorder) was measured slower (544 s against 497 s of
+# pytest on a clean clone: the end-to-end files then contend for the two cores together).
 SLOW_FIRST = ("study/test_study.py", "models/test_training.py", "orchestration/test_submitit.py",
               "servers/test_servers.py", "orchestration/test_multirun.py",
               "ui/test_mlflow_ui.py", "playback/test_playback_command.py", "live/test_sources.py",
-              "retrain/test_retrain_cli.py", "retrain/test_retrain.py", "study/test_study_runs.py", "test_package.py",
-              "tuning/test_winners.py", "study/test_delay.py", "live/test_failsafe_loop.py", "study/test_q3_loop.py",
-              "batched/test_equivalence.py", "study/test_q2_dead_time.py", "tracking/test_portable.py",
-              "looptrain/test_loop_train_command.py", "live/test_serve.py")
+              "retrain/test_retrain_cli.py", "retrain/test_retrain.py")
 
 
 def pytest_collection_modifyitems(config, items):
