@@ -20,13 +20,13 @@ from scipy.stats import spearmanr
 
 from hhi_ml.dataset.schema import FOLLOWER, WRENCH
 from hhi_ml.errors import HhiError
-from hhi_ml.study.dead_time import participant_dead_time, source_of
-from hhi_ml.study.dead_time_kernel import participant_kernel_dead_time
+from hhi_ml.study.dead_time import fit_dead_time, source_of, trials_from_frame
+from hhi_ml.study.dead_time_kernel import fit_kernel_dead_time
 
 #: the two estimators of the follower's dead time, by the name results.json gives them
 #: (``q2.<P>.dead_time_method``): the regularised impulse response's onset, which assumes no
 #: response family, and the first-order Hammerstein fit, whose model is one family
-ESTIMATORS = {"kernel": participant_kernel_dead_time, "hammerstein": participant_dead_time}
+ESTIMATORS = {"kernel": fit_kernel_dead_time, "hammerstein": fit_dead_time}
 RESAMPLE = ("auto", "block", "trial")
 
 #: the labels' outputs and the estimator's, and the simulator's time constant of each
@@ -141,8 +141,9 @@ def participant(frame, rate_hz: float, truth: Mapping, options: dict, *, source:
     source = source or source_of(frame)
     (other,) = set(ESTIMATORS) - {method}
     kw = {"max_delay_ms": max_delay_ms, "units": units}
-    fits = {method: ESTIMATORS[method](frame, rate_hz, source, n_boot=n_boot, **kw),
-            other: ESTIMATORS[other](frame, rate_hz, source, n_boot=alt_n_boot, **kw)}
+    trials = trials_from_frame(frame, rate_hz, source)  # one per source, for both estimators
+    fits = {method: ESTIMATORS[method](*trials, rate_hz, n_boot=n_boot, **kw),
+            other: ESTIMATORS[other](*trials, rate_hz, n_boot=alt_n_boot, **kw)}
     est, first_order, alt = fits[method], fits["hammerstein"], fits[other]
     out = {"dead_time_ms": est["dead_time_ms"], "dead_time_interval": est["interval"], "dead_time_source": source,
            "dead_time_method": method, "dead_time_unit": est["unit"], "dead_time_n_units": est["n_units"],
@@ -154,7 +155,7 @@ def participant(frame, rate_hz: float, truth: Mapping, options: dict, *, source:
                              "by_output": alt["by_output"], "unit": alt["unit"], "n_units": alt["n_units"],
                              "at_limit": alt["at_limit"]}}
     if source == "follower_body":
-        handle = ESTIMATORS[method](frame, rate_hz, "handle", n_boot=n_boot, **kw)
+        handle = ESTIMATORS[method](*trials_from_frame(frame, rate_hz, "handle"), rate_hz, n_boot=n_boot, **kw)
         out.update(handle_dead_time_ms=handle["dead_time_ms"], handle_dead_time_interval=handle["interval"])
     series = _velocities(frame, rate_hz, options["smoothing_s"])
     names = [name for name in ("labels", "handle", "follower") if series[name]]
