@@ -32,8 +32,9 @@ $(STAMP): pyproject.toml requirements.lock
 	# Compiled ahead, since a machine may set PYTHONDONTWRITEBYTECODE (this one does), and then every
 	# process would compile torch, scipy and Lightning again on import (4 s each). Some packages
 	# ship files that are not Python 3.11 (templates, tests), which compileall reports: not an error.
-	# The packages' own test suites are never imported: left out (39 s -> 28 s).
-	@$(BIN)/python -m compileall -q -j 0 -x '/tests?/' $(VENV)/lib > /dev/null || true
+	# Left out, never imported: the packages' own test suites (39 s -> 28 s) and PyOpenGL (MuJoCo's
+	# renderer's; nothing here renders), 2 877 of the 16 000 modules.
+	@$(BIN)/python -m compileall -q -j 0 -x '/tests?/|/OpenGL/' $(VENV)/lib > /dev/null || true
 	@touch $@
 
 install: $(STAMP) ## create .venv and install the pinned dependencies

@@ -2,10 +2,54 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
 import pytest
 
 from hhi_ml.dataset.io import write_dataset
 from hhi_ml.sim.cohort import simulate_cohort
+
+
+# The tests' files in memory (a tmpfs, /dev/shm) unless --basetemp is given. MLflow's SQLite store
+# commits with fsync, many times per run: on this project's machines a new store took 6.5 s on
+# disk against 1.1 s in memory (1.1 s of CPU either way), and the whole suite waited minutes on it.
+# What a test checks is unchanged; only where its temporary files live. Kept after a failed
+# session (to look at), removed after a passed one; too little free memory: the default on disk.
+RAM_TEMP, RAM_TEMP_MIN_FREE = Path("/dev/shm"), 4 << 30  # bytes free before the tests use it
+RAM_TEMP_KEEP_S = 6 * 3600  # a failed session's files are removed by a session started this much later
+_RAM_KEY = pytest.StashKey[Path]()
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest's own tmp_path factory reads the option
+def pytest_configure(config):
+    if config.option.basetemp is not None or hasattr(config, "workerinput"):  # given, or an xdist worker
+        return
+    try:
+        free = shutil.disk_usage(RAM_TEMP).free
+    except OSError:
+        return
+    if free < RAM_TEMP_MIN_FREE or not os.access(RAM_TEMP, os.W_OK):
+        return
+    prefix = f"hhi-ml-tests-{os.getuid()}-"
+    for old in RAM_TEMP.glob(prefix + "*"):  # failed sessions' files, long after (memory is not a disk)
+        if time.time() - old.stat().st_mtime > RAM_TEMP_KEEP_S:
+            shutil.rmtree(old, ignore_errors=True)
+    ram = Path(tempfile.mkdtemp(prefix=prefix, dir=RAM_TEMP))
+    ram.chmod(0o711)  # like /tmp, others may pass through to what is theirs (tests/servers' PostgreSQL)
+    config.option.basetemp = str(ram / "pytest")
+    os.environ["TMPDIR"] = str(ram)  # tempfile in the workers and every process they start (inherited)
+    tempfile.tempdir = None  # re-read TMPDIR here too
+    config.stash[_RAM_KEY] = ram
+
+
+def pytest_sessionfinish(session, exitstatus):
+    ram = session.config.stash.get(_RAM_KEY, None)
+    if ram is not None and exitstatus == 0:
+        shutil.rmtree(ram, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

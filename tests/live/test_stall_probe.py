@@ -9,17 +9,20 @@ from hhi_ml.live import stall_probe
 
 
 def test_a_late_wake_up_is_recorded_with_when_it_was_due(monkeypatch):
-    real, calls = time.sleep, []
+    # A simulated clock: the probe's sleeps advance it exactly, so the only stall is the one put in
+    # (on a loaded machine the real clock adds stalls of its own, which this test is not about).
+    clock, calls = [100.0], []
 
     def sleep(s):
         calls.append(s)
-        real(s + (0.03 if len(calls) == 5 else 0.0))  # the 5th sleep: the machine stops for 30 ms
+        clock[0] += s + (0.03 if len(calls) == 5 else 0.0)  # the 5th sleep: the machine stops for 30 ms
 
     monkeypatch.setattr(stall_probe.time, "sleep", sleep)
+    monkeypatch.setattr(stall_probe.time, "monotonic", lambda: clock[0])
     result = stall_probe.probe(0.2, period_s=0.001, threshold_s=0.015)
-    assert result["wakeups"] == len(calls) > 5
+    assert result["wakeups"] == len(calls) == 170  # 0.2 s of 1 ms sleeps, 30 ms of them lost to the stall
     (stall,) = result["stalls"]
-    assert 0.029 <= stall[1] - stall[0] - 0.001 < 0.2  # its length: the 30 ms added (plus the sleep's own slack)
+    assert abs(stall[0] - 100.005) < 1e-9 and abs(stall[1] - stall[0] - 0.03) < 1e-9  # due after the 5th sleep, 30 ms late
 
 
 def test_overlap_of_late_commands_and_stalls_is_counted_by_interval():
