@@ -29,11 +29,11 @@ q2:
     source: auto           # auto: follower_body when the data have the follower's columns, else handle
     max_delay_ms: 300
     n_boot: 200            # the headline's bootstrap draws for its interval
-    # The headline estimator (docs/q2.md "Robustness, measured"): hammerstein, the first-order fit,
-    # is within a few ms of the truth on four of the simulator's five follower families and off by
-    # ~60 ms on the fifth (second order); kernel, the onset of a regularised impulse response,
-    # assumes no response family but is late by ~15 ms on every family. The other one is reported
-    # beside it under q2.<P>.dead_time_alt.
+    # The headline estimator (docs/q2.md "Robustness, measured"): hammerstein, the Hammerstein fit
+    # with a first- or second-order linear block, is within a few ms of the truth (median) on all
+    # five of the simulator's follower families; kernel, the onset of a regularised impulse
+    # response, assumes no response family but is late by ~15 ms on every family. The other one
+    # is reported beside it under q2.<P>.dead_time_alt.
     method: hammerstein
     alt_n_boot: 0          # the other estimator's draws: its estimate only (a kernel interval costs ~30 s a participant)
     # The bootstrap's unit: auto draws blocks for an imported participant (force and motion are

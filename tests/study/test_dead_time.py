@@ -12,9 +12,6 @@ from hhi_ml.sim.cohort import simulate_cohort
 from hhi_ml.study import dead_time as D
 
 RATE = 100.0
-# fit_dead_time on _first_order_trials(90.0, trials=8, seed=3), n_boot=20, at the base commit af5c54d
-BASE_DEAD_TIME_MS = 85.09288877899614
-BASE_INTERVAL_MS = [84.9264287042523, 85.36339964089207]
 
 
 def test_the_lag_is_exact_for_a_ramp():
@@ -84,6 +81,8 @@ def test_an_open_loop_first_order_response_gives_its_dead_time_and_time_constant
     assert lo <= est["dead_time_ms"] <= hi
     assert est["time_constants_s"]["speed"] == pytest.approx(0.3, rel=0.2)
     assert est["time_constants_s"]["turn_rate"] == pytest.approx(0.15, rel=0.2)
+    # a first-order follower is fitted with the first-order block, not the second-order one
+    assert {b["order"] for b in est["linear_blocks"].values()} == {1}
 
 
 def test_the_study_s_open_loop_case_from_the_handle():
@@ -153,13 +152,43 @@ def test_bad_inputs_are_one_line_errors(closed_loop):
         D.participant_dead_time(broken, RATE)
 
 
-def test_without_units_the_bootstrap_is_the_one_it_always_was():
-    """units=None draws trials exactly as before units existed: the figures of the base commit
-    (af5c54d) to rounding, and the result now names its unit."""
-    est = D.participant_dead_time(_first_order_trials(90.0, trials=8, seed=3), RATE, n_boot=20)
+def test_without_units_the_bootstrap_is_the_one_it_always_was(monkeypatch):
+    """units=None draws trials exactly as before units existed (af5c54d): every draw's trial counts
+    are ``default_rng(seed).multinomial`` over the trials, the data's row all ones."""
+    seen = []
+    real = D._output_costs
+
+    def spy(out, grid, weights, *rest):
+        seen.append(np.array(weights))
+        return real(out, grid, weights, *rest)
+
+    monkeypatch.setattr(D, "_output_costs", spy)
+    est = D.participant_dead_time(_first_order_trials(90.0, trials=8, seed=3), RATE, n_boot=20, seed=5)
     assert est["unit"] == "trial" and est["n_units"] == 8
-    assert est["dead_time_ms"] == pytest.approx(BASE_DEAD_TIME_MS, abs=1e-9)
-    assert est["interval"] == pytest.approx(BASE_INTERVAL_MS, abs=1e-9)
+    expected = np.vstack([np.ones(8), np.random.default_rng(5).multinomial(8, np.full(8, 1 / 8), 20)])
+    draws = [w for w in seen if len(w) > 1]
+    assert draws and all(np.array_equal(w, expected) for w in draws)
+    lo, hi = est["interval"]
+    assert lo <= est["sampling_interval"][0] <= est["sampling_interval"][1] <= hi  # the interval holds the bootstrap's
+
+
+def test_the_interval_carries_the_outputs_disagreement_and_the_quantisation():
+    """The scale factor is the Birge ratio of the two outputs' dead times (each variance floored by
+    Δ²/12), and the interval stretches the bootstrap's sides by it, with z·Δ/√12 in quadrature."""
+    step, q = 10.0, 100.0 / 12
+    rng = np.random.default_rng(0)
+    speed = np.concatenate([[80.0], 80.0 + 2.0 * rng.standard_normal(400)])
+    turn = np.concatenate([[81.0], 81.0 + 2.0 * rng.standard_normal(400)])
+    assert D._scale_factor({"speed": speed, "turn_rate": turn}, step) == 1.0  # agreeing: no model error
+    late = np.concatenate([[110.0], turn[1:] + 29.0])
+    v = np.var(speed[1:]) + q + np.var(late[1:]) + q
+    assert D._scale_factor({"speed": speed, "turn_rate": late}, step) == pytest.approx(30.0 / np.sqrt(v))
+    z = 1.959964
+    lo, hi = D._widened(80.0, [78.0, 83.0], 3.0, step)
+    assert lo == pytest.approx(80.0 - np.sqrt(36.0 + z * z * q)) and hi == pytest.approx(80.0 + np.sqrt(81.0 + z * z * q))
+    assert D._widened(80.0, None, 1.0, step) is None
+    lo, hi = D._widened(70.0, [72.0, 75.0], 1.0, step)  # τ̂ outside the bootstrap's (a draw-shy profile)
+    assert hi == pytest.approx(70.0 + np.sqrt(25.0 + z * z * q)) and lo == pytest.approx(70.0 - z * np.sqrt(q))
 
 
 def test_block_units_draw_a_block_s_trials_together(monkeypatch):
@@ -167,9 +196,9 @@ def test_block_units_draw_a_block_s_trials_together(monkeypatch):
     seen = []
     real = D._output_costs
 
-    def spy(out, Ts, weights):
+    def spy(out, grid, weights, *rest):
         seen.append(np.array(weights))
-        return real(out, Ts, weights)
+        return real(out, grid, weights, *rest)
 
     monkeypatch.setattr(D, "_output_costs", spy)
     frame = _first_order_trials(90.0, trials=12)  # blocks 1, 2, 3 of four trials each

@@ -2,13 +2,14 @@
 sim/followers.py) — data the estimators' own functions never made.
 
 One participant of the default size (6 blocks × 4 trials, seed 11, a seed the benchmark did not use)
-per family. The bounds on its signed error (estimate − truth) are the range the coverage benchmark
-measured over its 100 participants of that family (`make bench ARGS=dead_time_coverage`, seeds
-1000–1049, docs/q2.md "Robustness, measured"), widened to the next 5 ms: a participant outside it
-is an estimator that got worse than it was measured to be. Where an estimator is biased on a
-family the bound holds the bias's sign (the first-order fit on a second-order follower is late by
-40–105 ms), so a change that moved it would be seen; the kernel's wide bounds are its measured
-spread, not a tolerance chosen to pass.
+per family. The bounds on its signed error (estimate − truth) are the range measured over many
+participants of that family, widened to the next 5 ms: a participant outside it is an estimator that
+got worse than it was measured to be. ``kernel``'s: the coverage benchmark's 100 participants (`make
+bench ARGS=dead_time_coverage`, seeds 1000–1049); its wide bounds are its measured spread, not a
+tolerance chosen to pass. ``hammerstein``'s (first- or second-order block): its 40 participants per
+family (20 cohorts × 2, seeds 1000–1019; docs/q2.md "Robustness, measured", "Now"). Its second-order
+bound was +40…+105 ms (late) before the second-order block; a first-order-only fit is outside the
+bound it has now.
 """
 
 from __future__ import annotations
@@ -23,10 +24,10 @@ SEED = 11
 #: family: {estimator: (lowest, highest) error [ms] allowed, estimate − truth}
 BOUNDS = {
     "first_order": {"hammerstein": (-10, 10), "kernel": (-75, 55)},
-    "second_order": {"hammerstein": (40, 105), "kernel": (-110, 65)},
-    "gait_yaw": {"hammerstein": (-5, 50), "kernel": (-140, 65)},
-    "varying_delay": {"hammerstein": (-5, 10), "kernel": (-125, 55)},
-    "directional": {"hammerstein": (-10, 10), "kernel": (-10, 60)},
+    "second_order": {"hammerstein": (-15, 30), "kernel": (-110, 65)},
+    "gait_yaw": {"hammerstein": (-15, 15), "kernel": (-140, 65)},
+    "varying_delay": {"hammerstein": (-15, 10), "kernel": (-125, 55)},
+    "directional": {"hammerstein": (-15, 15), "kernel": (-10, 60)},
 }
 
 
