@@ -77,10 +77,13 @@ sweep: $(STAMP) ## an Optuna sweep of the decoder's hyperparameters (resumable; 
 retrain: $(STAMP) ## retrain new or changed participants, promote the better (ARGS="dataset.dir=… tracking.uri=…")
 	$(HHI) retrain $(ARGS)
 
-# Two workers, one per core; a test file stays on one worker, so its module fixtures (a tiny study,
+# One worker more than there are cores: the end-to-end tests wait on their subprocesses, servers
+# and sockets, and the third worker runs meanwhile (2 cores: 474 s against 509 s of pytest, the
+# same 878 tests passing). A test file stays on one worker, so its module fixtures (a tiny study,
 # a server) are built once. ARGS="-n 0 tests/models" runs a part in this process.
+TEST_WORKERS ?= $(shell echo $$(( $$(nproc 2>/dev/null || echo 2) + 1 )))
 test: $(STAMP) ## the test suite (what CI runs)
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile $(ARGS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile $(ARGS)
 
 bench: $(STAMP) ## benchmarks, printing measured numbers
 	$(BIN)/python -m hhi_ml.bench $(ARGS)

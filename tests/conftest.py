@@ -15,10 +15,11 @@ from hhi_ml.sim.cohort import simulate_cohort
 
 
 # The tests' files in memory (a tmpfs, /dev/shm) unless --basetemp is given. MLflow's SQLite store
-# commits with fsync, many times per run: on this project's machines a new store took 6.5 s on
-# disk against 1.1 s in memory (1.1 s of CPU either way), and the whole suite waited minutes on it.
-# What a test checks is unchanged; only where its temporary files live. Kept after a failed
-# session (to look at), removed after a passed one; too little free memory: the default on disk.
+# commits with fsync, many times per run, and a disk that other processes write to makes every
+# fsync wait: here a new store took 6.5 s with another job writing to the disk, 1.2 s on an idle
+# disk and 1.0 s in memory (1.0 s of CPU in each case). What a test checks is unchanged; only where
+# its temporary files live. Kept after a failed session (to look at), removed after a passed one;
+# too little free memory: the default on disk.
 RAM_TEMP, RAM_TEMP_MIN_FREE = Path("/dev/shm"), 4 << 30  # bytes free before the tests use it
 RAM_TEMP_KEEP_S = 6 * 3600  # a failed session's files are removed by a session started this much later
 _RAM_KEY = pytest.StashKey[Path]()
@@ -100,9 +101,22 @@ def cli(capsys, monkeypatch):
     return run
 
 
+@pytest.fixture(scope="session")
+def empty_store(tmp_path_factory):
+    """A new MLflow SQLite store, made once per worker: MLflow builds a store's tables by running
+    every migration (≈ 1 s of CPU), which ~60 tests would otherwise each pay."""
+    import mlflow
+
+    path = tmp_path_factory.mktemp("empty-store") / "mlflow.db"
+    mlflow.MlflowClient(f"sqlite:///{path}").search_experiments()
+    return path
+
+
 @pytest.fixture()
-def tracking(tmp_path):
-    """Overrides pointing MLflow at a temporary SQLite store."""
+def tracking(tmp_path, empty_store):
+    """Overrides pointing MLflow at a temporary SQLite store (a copy of a new one: the same file
+    MLflow would make; the experiment and its artefact folder are made by the code under test)."""
+    shutil.copyfile(empty_store, tmp_path / "mlflow.db")
     return [f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifacts={tmp_path}/artifacts"]
 
 
