@@ -10,6 +10,7 @@ from scipy.signal import butter, cont2discrete, lfilter, lfilter_zi
 from hhi_ml.errors import HhiError
 from hhi_ml.sim.cohort import simulate_cohort
 from hhi_ml.study import dead_time as D
+from open_loop import open_loop_trials
 
 RATE = 100.0
 
@@ -49,27 +50,10 @@ def _first_order_lag(x: np.ndarray, T: float) -> np.ndarray:
 
 
 def _first_order_trials(tau_ms: float, T: tuple[float, float] = (0.3, 0.15), trials: int = 10, seed: int = 0):
-    """Open loop: the follower's speed and turn rate a first-order response (scipy's), τ after a
-    broadband wrench (the forward force through a dead band), plus noise; the trunk's pose integrates them."""
-    rng = np.random.default_rng(seed)
-    b, a = butter(2, 4.0 / (RATE / 2))
-    d, n = int(round(tau_ms * RATE / 1000)), 1200
-    frames = []
-    for k in range(trials):
-        w = lfilter(b, a, rng.normal(size=(n + d, 6)), axis=0) * np.array([3, 1, 12, 0.1, 0.3, 0.1])
-        w[:, 2] += 8.0
-        early, w = w[:n], w[d:]  # the wrench τ before each sample
-        drive_u = 0.12 * np.sign(early[:, 2]) * np.maximum(np.abs(early[:, 2]) - 1.0, 0)
-        u = _first_order_lag(drive_u, T[0]) + 0.01 * rng.standard_normal(n)
-        r = _first_order_lag(0.08 * early[:, 0] + 0.6 * early[:, 4], T[1])
-        psi = np.cumsum(r) / RATE
-        x, y = np.cumsum(u * np.cos(psi)) / RATE, np.cumsum(u * np.sin(psi)) / RATE
-        frames.append(pd.DataFrame({"participant": "P01", "block": 1 + k // 4, "trial": 1 + k % 4,
-                                    "time": np.arange(n) / RATE, "X": x + 0.4 * np.cos(psi),
-                                    "Y": y + 0.4 * np.sin(psi), "heading": psi,
-                                    **{c: w[:, j] for j, c in enumerate(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"))},
-                                    "follower_X": x, "follower_Y": y, "follower_heading": psi}))
-    return pd.concat(frames, ignore_index=True)
+    """Open loop: the follower's speed and turn rate first-order responses (scipy's) τ after a broadband
+    wrench; four trials a block."""
+    return open_loop_trials(tau_ms, lambda x: _first_order_lag(x, T[0]), lambda x: _first_order_lag(x, T[1]),
+                            trials=trials, seed=seed, samples=1200, per_block=4)
 
 
 @pytest.mark.parametrize("tau_ms", [40.0, 130.0])
@@ -152,9 +136,9 @@ def test_bad_inputs_are_one_line_errors(closed_loop):
         D.participant_dead_time(broken, RATE)
 
 
-def test_without_units_the_bootstrap_is_the_one_it_always_was(monkeypatch):
-    """units=None draws trials exactly as before units existed (af5c54d): every draw's trial counts
-    are ``default_rng(seed).multinomial`` over the trials, the data's row all ones."""
+@pytest.fixture()
+def seen_weights(monkeypatch):
+    """Every trial-weight matrix the fit evaluates (row 0: the data; then one row per draw)."""
     seen = []
     real = D._output_costs
 
@@ -163,6 +147,13 @@ def test_without_units_the_bootstrap_is_the_one_it_always_was(monkeypatch):
         return real(out, grid, weights, *rest)
 
     monkeypatch.setattr(D, "_output_costs", spy)
+    return seen
+
+
+def test_without_units_the_bootstrap_is_the_one_it_always_was(seen_weights):
+    """units=None draws trials exactly as before units existed (af5c54d): every draw's trial counts
+    are ``default_rng(seed).multinomial`` over the trials, the data's row all ones."""
+    seen = seen_weights
     est = D.participant_dead_time(_first_order_trials(90.0, trials=8, seed=3), RATE, n_boot=20, seed=5)
     assert est["unit"] == "trial" and est["n_units"] == 8
     expected = np.vstack([np.ones(8), np.random.default_rng(5).multinomial(8, np.full(8, 1 / 8), 20)])
@@ -191,16 +182,9 @@ def test_the_interval_carries_the_outputs_disagreement_and_the_quantisation():
     assert hi == pytest.approx(70.0 + np.sqrt(25.0 + z * z * q)) and lo == pytest.approx(70.0 - z * np.sqrt(q))
 
 
-def test_block_units_draw_a_block_s_trials_together(monkeypatch):
+def test_block_units_draw_a_block_s_trials_together(seen_weights):
     """Every draw weights a block's trials alike (the block's count), the data's row all ones."""
-    seen = []
-    real = D._output_costs
-
-    def spy(out, grid, weights, *rest):
-        seen.append(np.array(weights))
-        return real(out, grid, weights, *rest)
-
-    monkeypatch.setattr(D, "_output_costs", spy)
+    seen = seen_weights
     frame = _first_order_trials(90.0, trials=12)  # blocks 1, 2, 3 of four trials each
     units = [int(b) for (b, _), _ in frame.groupby(["block", "trial"], sort=False)]
     est = D.participant_dead_time(frame, RATE, n_boot=30, units=units)

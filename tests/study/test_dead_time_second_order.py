@@ -5,11 +5,11 @@ fit recovers — where a first-order block alone is late by tens of ms."""
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
-from scipy.signal import butter, lfilter, lsim
+from scipy.signal import lsim
 
 from hhi_ml.study import dead_time as D
+from open_loop import open_loop_trials
 
 RATE = 100.0
 
@@ -39,26 +39,11 @@ def _second_order(x: np.ndarray, zeta: float, omega: float) -> np.ndarray:
 
 
 def _trials(tau_ms: float, zeta: tuple[float, float], omega: tuple[float, float], trials: int = 4, seed: int = 1):
-    """Open loop: speed and turn rate second-order responses τ after a broadband wrench (the forward
-    force through a dead band), plus noise; the trunk's pose integrates them."""
-    rng = np.random.default_rng(seed)
-    b, a = butter(2, 4.0 / (RATE / 2))
-    d, n = int(round(tau_ms * RATE / 1000)), 800
-    frames = []
-    for k in range(trials):
-        w = lfilter(b, a, rng.normal(size=(n + d, 6)), axis=0) * np.array([3, 1, 12, 0.1, 0.3, 0.1])
-        w[:, 2] += 8.0
-        early, w = w[:n], w[d:]
-        drive_u = 0.12 * np.sign(early[:, 2]) * np.maximum(np.abs(early[:, 2]) - 1.0, 0)
-        u = _second_order(drive_u, zeta[0], omega[0]) + 0.01 * rng.standard_normal(n)
-        r = _second_order(0.08 * early[:, 0] + 0.6 * early[:, 4], zeta[1], omega[1])
-        psi = np.cumsum(r) / RATE
-        x, y = np.cumsum(u * np.cos(psi)) / RATE, np.cumsum(u * np.sin(psi)) / RATE
-        frames.append(pd.DataFrame({"block": 1 + k // 2, "trial": 1 + k % 2, "time": np.arange(n) / RATE,
-                                    "X": x + 0.4 * np.cos(psi), "Y": y + 0.4 * np.sin(psi), "heading": psi,
-                                    **{c: w[:, j] for j, c in enumerate(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"))},
-                                    "follower_X": x, "follower_Y": y, "follower_heading": psi}))
-    return pd.concat(frames, ignore_index=True)
+    """Open loop: speed and turn rate second-order responses (scipy's) τ after a broadband wrench;
+    two trials a block."""
+    return open_loop_trials(tau_ms, lambda x: _second_order(x, zeta[0], omega[0]),
+                            lambda x: _second_order(x, zeta[1], omega[1]), trials=trials, seed=seed, samples=800,
+                            per_block=2)
 
 
 def test_an_open_loop_second_order_response_gives_its_onset_within_a_sample():
