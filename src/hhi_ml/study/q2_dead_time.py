@@ -25,7 +25,7 @@ from hhi_ml.study.dead_time_kernel import fit_kernel_dead_time
 
 #: the two estimators of the follower's dead time, by the name results.json gives them
 #: (``q2.<P>.dead_time_method``): the regularised impulse response's onset, which assumes no
-#: response family, and the first-order Hammerstein fit, whose model is one family
+#: response family, and the Hammerstein fit, whose linear block is of first or second order
 ESTIMATORS = {"kernel": fit_kernel_dead_time, "hammerstein": fit_dead_time}
 RESAMPLE = ("auto", "block", "trial")
 
@@ -149,7 +149,8 @@ def participant(frame, rate_hz: float, truth: Mapping, options: dict, *, source:
            "dead_time_method": method, "dead_time_unit": est["unit"], "dead_time_n_units": est["n_units"],
            "dead_time_by_output": est["by_output"], "dead_time_at_limit": est["at_limit"],
            "dead_time_n_trials": est["n_trials"],
-           # the first-order fit's time constants, whichever estimator is the headline (τ̂ + T̂ below)
+           # the Hammerstein fit's time constants (T, or 2ζ/ω of a second-order block: its impulse
+           # response's centroid), whichever estimator is the headline (τ̂ + T̂ below)
            "dead_time_time_constants_s": first_order["time_constants_s"],
            "dead_time_alt": {"method": other, "dead_time_ms": alt["dead_time_ms"], "dead_time_interval": alt["interval"],
                              "by_output": alt["by_output"], "unit": alt["unit"], "n_units": alt["n_units"],
@@ -256,7 +257,7 @@ def markdown(results: dict, people: list[str], controller: dict, stats: dict, la
                      f"{alt['method']} [ms] (95 %)": _ms(alt["dead_time_ms"], alt["dead_time_interval"]),
                      "source": r["dead_time_source"],
                      "speed / turn rate alone [ms]": f"{by['speed']:.0f} / {by['turn_rate']:.0f}",
-                     "first-order T speed / turn [s]": f"{tc['speed']:.2f} / {tc['turn_rate']:.2f}",
+                     "time constant speed / turn [s]": f"{tc['speed']:.2f} / {tc['turn_rate']:.2f}",
                      "handle only [ms] (95 %)": _ms(r.get("handle_dead_time_ms"), r.get("handle_dead_time_interval")),
                      "FIR onset [ms]": _ms(r.get("fir_onset_ms"))})
     head, units = results[people[0]]["dead_time_method"], sorted({results[p]["dead_time_unit"] for p in people})
@@ -265,12 +266,13 @@ def markdown(results: dict, people: list[str], controller: dict, stats: dict, la
           "limits in [docs/q2.md](../../docs/q2.md)). `kernel` (`study/dead_time_kernel.py`): the onset of a "
           "regularised impulse response from the wrench in the follower's frame to its speed and turn rate — it "
           "assumes a causal, stable, linearised response that starts at the dead time, not its shape. `hammerstein` "
-          "(`study/dead_time.py`): speed and turn rate as first-order responses of a static nonlinearity of the "
-          "wrench after one shared dead time, the step's surge partialled out — one response family. "
+          "(`study/dead_time.py`): speed and turn rate as first- or second-order responses (by BIC) of a static "
+          "nonlinearity of the wrench after one shared dead time, the gait partialled out — two response families. "
           f"**Headline: `{head}`** (`study.q2.dead_time.method`; why, and how far each held on followers of other "
           "families: docs/q2.md, \"Robustness, measured\"). Intervals: 95 % bootstrap over "
           f"{' and '.join(u + 's' for u in units)} (`kernel` refits every fitted part per draw; `hammerstein` its "
-          "dead time and time constants, its noise model and knots held at the data's). "
+          "dead time and linear block, its noise model and knots held at the data's, the interval widened by its two "
+          "outputs' disagreement and half a sample). "
           f"Source: {', '.join(f'`{s}`' for s in sources)} (`follower_body`: the follower's trunk, a second rigid "
           f"body; `handle`: the handle's own pose, when the data have no body) ([scatter](figures/{figure})).", "",
           to_markdown(pd.DataFrame(rows).set_index("participant")), ""]
