@@ -6,8 +6,8 @@ per family. The bounds on its signed error (estimate − truth) are the range me
 participants of that family, widened to the next 5 ms: a participant outside it is an estimator that
 got worse than it was measured to be. ``kernel``'s: the coverage benchmark's 100 participants (`make
 bench ARGS=dead_time_coverage`, seeds 1000–1049); its wide bounds are its measured spread, not a
-tolerance chosen to pass. ``hammerstein``'s (first- or second-order block): its 40 participants per
-family (20 cohorts × 2, seeds 1000–1019; docs/q2.md "Robustness, measured", "Now"). Its second-order
+tolerance chosen to pass. ``hammerstein``'s (first- or second-order block): its 100 participants per
+family (50 cohorts × 2, seeds 1000–1049; docs/q2.md "Robustness, measured", "Now"). Its second-order
 bound was +40…+105 ms (late) before the second-order block; a first-order-only fit is outside the
 bound it has now.
 """
@@ -23,10 +23,10 @@ from hhi_ml.study.dead_time_kernel import participant_kernel_dead_time
 SEED = 11
 #: family: {estimator: (lowest, highest) error [ms] allowed, estimate − truth}
 BOUNDS = {
-    "first_order": {"hammerstein": (-10, 10), "kernel": (-75, 55)},
+    "first_order": {"hammerstein": (-15, 10), "kernel": (-75, 55)},
     "second_order": {"hammerstein": (-15, 30), "kernel": (-110, 65)},
     "gait_yaw": {"hammerstein": (-15, 15), "kernel": (-140, 65)},
-    "varying_delay": {"hammerstein": (-15, 10), "kernel": (-125, 55)},
+    "varying_delay": {"hammerstein": (-25, 10), "kernel": (-125, 55)},
     "directional": {"hammerstein": (-15, 15), "kernel": (-10, 60)},
 }
 
