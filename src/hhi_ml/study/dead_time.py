@@ -397,13 +397,14 @@ def fit_dead_time(inputs: list[np.ndarray], outputs: list[np.ndarray], rate_hz: 
     best = int(round(draws[0] / step_ms))
     sampling = interval(draws)
     scale = _scale_factor(by_output, step_ms) if n_boot else None
+    blocks = {name: _block_summary(tb[0, best]) for name, tb in zip(OUTPUTS, t_best)}
     return {
         "dead_time_ms": float(draws[0]), "interval": _widened(draws[0], sampling, scale, step_ms),
         "sampling_interval": sampling, "scale_factor": scale,
         "by_output": {name: float(v[0]) for name, v in by_output.items()},
         "by_output_interval": {name: interval(v) for name, v in by_output.items()},
-        "time_constants_s": {name: _block_summary(tb[0, best])["time_constant_s"] for name, tb in zip(OUTPUTS, t_best)},
-        "linear_blocks": {name: _block_summary(tb[0, best]) for name, tb in zip(OUTPUTS, t_best)},
+        "time_constants_s": {name: block["time_constant_s"] for name, block in blocks.items()},
+        "linear_blocks": blocks,
         "at_limit": bool(draws[0] <= 0.0 or draws[0] >= shifts * step_ms),
         "profile": {"lag_ms": (np.arange(shifts + 1) * step_ms).tolist(), "log_likelihood": (-joint[0]).tolist()},
         "step_hz": step_hz, "n_trials": n, "n_boot": int(n_boot), "n_units": n_units,
